@@ -1,0 +1,16 @@
+//! The one place that links every crate whose names scene files may use.
+//!
+//! typetag keeps its registry in `inventory`, so a crate that nothing
+//! references is not linked and its names vanish: each law and observer
+//! crate is referenced here, and `tests/tests/registry.rs` checks that every
+//! name below loads and that no other name is registered.
+
+use shearcell_diagnostics as _;
+use shearcell_models as _;
+
+/// Contact laws built in, as written after `[law] type =`.
+pub const LAWS: &[&str] = &["latching_spring", "variable_e"];
+/// Initial states built in, as written after `[initial] type =`.
+pub const INITIAL_STATES: &[&str] = &["lattice", "random"];
+/// Observers built in, as written after `[[observers]] type =`.
+pub const OBSERVERS: &[&str] = &["energy", "stress", "velocity"];

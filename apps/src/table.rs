@@ -1,0 +1,96 @@
+//! The readable results table printed after a run.
+
+use serde_json::Value;
+use std::fmt::Write as _;
+
+/// A value with its error, to the error's significant digits.
+pub fn with_error(mean: f64, stderr: f64) -> String {
+    if !stderr.is_finite() || stderr <= 0.0 {
+        return format!("{mean:.5}");
+    }
+    let digits = (-(stderr.log10().floor()) as i64 + 1).clamp(0, 12) as usize;
+    format!("{mean:.digits$} ± {stderr:.digits$}")
+}
+
+/// Rows of (label, quantity name, theory key in the `theory` object).
+const ROWS: &[(&str, &str, &str)] = &[
+    ("p_xx*", "p_xx_reduced", "pressure_reduced"),
+    ("p_yy*", "p_yy_reduced", "p_yy_reduced"),
+    ("p_zz*", "p_zz_reduced", "pressure_reduced"),
+    ("p_xy*", "p_xy_reduced", "p_xy_reduced"),
+    ("p*  (pressure)", "pressure_reduced", "pressure_reduced"),
+    ("(p_xx-p_yy)/p", "n1_over_p", ""),
+    ("(p_yy-p_zz)/p", "n2_over_p", ""),
+    ("|p_xy/p_yy|", "friction_ratio", "friction_ratio"),
+    ("R", "velocity_ratio", "velocity_ratio"),
+    ("T*", "temperature_reduced", "temperature_reduced"),
+    ("<c_x^2>", "velocity_sq_x", ""),
+    ("<c_y^2>", "velocity_sq_y", ""),
+    ("<c_z^2>", "velocity_sq_z", ""),
+    ("kinetic energy density", "kinetic_energy_density", ""),
+    ("potential energy density", "potential_energy_density", ""),
+    ("total energy per particle", "total_energy_per_particle", ""),
+    ("collision rate per particle", "collision_rate", ""),
+    ("shear work rate / V", "shear_work_rate", ""),
+    ("dissipation rate / V", "dissipation_rate", ""),
+    ("energy budget closure", "energy_budget_closure", ""),
+    ("solids fraction", "solids_fraction", ""),
+];
+
+/// Format the table for a summary (as written to `summary.json`).
+pub fn render(summary: &Value) -> String {
+    let mut out = String::new();
+    let q = &summary["quantities"];
+    let theory = &summary["theory"];
+    let has_theory = theory.is_object();
+    let _ = writeln!(
+        out,
+        "{:<28} {:>26}{}",
+        "quantity",
+        "mean ± stderr",
+        if has_theory {
+            "   Lun et al. (1984)"
+        } else {
+            ""
+        }
+    );
+    for (label, name, key) in ROWS {
+        let Some(e) = q.get(*name) else { continue };
+        let (m, s) = (
+            e["mean"].as_f64().unwrap_or(f64::NAN),
+            e["stderr"].as_f64().unwrap_or(0.0),
+        );
+        let mut line = format!("{label:<28} {:>26}", with_error(m, s));
+        if let Some(t) = theory.get(*key).and_then(Value::as_f64) {
+            let t = if *name == "p_xy_reduced" { -t } else { t };
+            let _ = write!(line, "   {t:>10.4}");
+        }
+        let _ = writeln!(out, "{line}");
+    }
+    if let Some(rows) = summary["error_vs_time"].as_array() {
+        let _ = writeln!(out, "\nerror against run time (production):");
+        let _ = writeln!(
+            out,
+            "{:>9} {:>11} {:>9}  {:>24} {:>24}",
+            "fraction", "sim. time", "wall s", "p_yy*", "p_xy*"
+        );
+        for r in rows {
+            let cell = |k: &str| {
+                with_error(
+                    r[k]["mean"].as_f64().unwrap_or(f64::NAN),
+                    r[k]["stderr"].as_f64().unwrap_or(0.0),
+                )
+            };
+            let _ = writeln!(
+                out,
+                "{:>9.3} {:>11.2} {:>9.2}  {:>24} {:>24}",
+                r["fraction"].as_f64().unwrap_or(0.0),
+                r["simulated_time"].as_f64().unwrap_or(0.0),
+                r["wall_seconds"].as_f64().unwrap_or(0.0),
+                cell("p_yy_reduced"),
+                cell("p_xy_reduced"),
+            );
+        }
+    }
+    out
+}

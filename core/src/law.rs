@@ -1,0 +1,63 @@
+//! The contact-law interface that the generic pair loop is compiled against.
+//!
+//! A law sees one pair at a time through [`PairState`] and returns a
+//! [`PairForce`]. The loop is generic over the law, so each law gets its own
+//! monomorphised, inlined copy of the loop: no virtual call per pair.
+
+use serde::{Serialize, de::DeserializeOwned};
+use std::fmt::Debug;
+
+/// Geometry (and, when asked for, kinematics) of one pair within range.
+#[derive(Clone, Copy, Debug)]
+pub struct PairState {
+    /// Centre-to-centre distance `r`.
+    pub distance: f64,
+    /// Overlap `alpha = (r_i + r_j) - r`, positive in contact.
+    pub overlap: f64,
+    /// Normal approach speed `-d r/dt` (positive when closing). Filled in only
+    /// when the law sets [`ContactLaw::NEEDS_VELOCITY`]; zero otherwise.
+    pub approach_speed: f64,
+    /// Reduced mass `m_i m_j / (m_i + m_j)`.
+    pub reduced_mass: f64,
+}
+
+/// What a law returns for one pair.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairForce {
+    /// Normal force magnitude along the line of centres; positive pushes the pair apart.
+    pub force: f64,
+    /// Energy stored in the pair (recoverable elastic energy or potential).
+    /// Only read on steps that tally stress and energy; inlining removes it elsewhere.
+    pub energy: f64,
+    /// Energy dissipated by this pair during this step.
+    pub dissipated: f64,
+    /// True on the first step of a new contact (counts collisions).
+    pub new_contact: bool,
+}
+
+/// A pairwise central interaction.
+///
+/// `History` is the per-pair state the law carries from step to step. It is
+/// stored beside the neighbour list, carried over when the list is rebuilt, and
+/// reset to `Default` when the pair leaves the law's [`range`](Self::range).
+/// A history-free law uses `()`, which takes no memory at all.
+pub trait ContactLaw: Clone + Send + Sync + 'static {
+    /// Per-pair state; `()` for history-free laws.
+    type History: Copy + Default + PartialEq + Debug + Send + Sync + Serialize + DeserializeOwned;
+
+    /// Whether [`PairState::approach_speed`] must be computed.
+    const NEEDS_VELOCITY: bool = false;
+
+    /// Short name, as registered for scene files.
+    fn name(&self) -> &'static str;
+
+    /// Centre distance beyond which the pair does not interact.
+    fn range(&self, sum_radii: f64) -> f64;
+
+    /// The shortest binary contact duration this law can produce for the given
+    /// reduced mass and largest approach speed, if the law has one.
+    fn contact_time(&self, reduced_mass: f64, max_approach_speed: f64) -> Option<f64>;
+
+    /// Force for one pair within range; may update the pair's history.
+    fn interact(&self, pair: &PairState, history: &mut Self::History) -> PairForce;
+}

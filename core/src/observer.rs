@@ -1,0 +1,111 @@
+//! Step events and the observer interface.
+//!
+//! The run loop asks each observer, before a step, whether it is due; only
+//! when a due observer needs pair sums does the step tally the virial and the
+//! stored energy. After the step it hands due observers a [`Sample`].
+
+use crate::cell::LeesEdwardsCell;
+use crate::forces::PairTotals;
+use crate::particles::Particles;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt::Debug;
+
+/// The state after a step, as observers see it.
+pub struct Sample<'a> {
+    /// Steps taken since the start of the run.
+    pub step: u64,
+    /// Simulated time.
+    pub time: f64,
+    /// Wall-clock seconds since the start of the run.
+    pub wall_seconds: f64,
+    /// The cell (with its current Lees-Edwards offset).
+    pub cell: &'a LeesEdwardsCell,
+    /// The particles.
+    pub particles: &'a Particles,
+    /// Pair sums of this step; the tallied fields are filled only when an
+    /// observer due at this step asked for them.
+    pub pairs: &'a PairTotals,
+    /// Energy dissipated by contacts since the start of the run.
+    pub dissipated: f64,
+    /// Contacts begun since the start of the run.
+    pub collisions: u64,
+}
+
+/// A mean with its standard error.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Mean.
+    pub mean: f64,
+    /// Standard error of the mean.
+    pub stderr: f64,
+}
+
+/// Nine components with their standard errors, row-major (`[row][column]`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TensorEstimate {
+    /// Means.
+    pub mean: [[f64; 3]; 3],
+    /// Standard errors.
+    pub stderr: [[f64; 3]; 3],
+}
+
+/// What observers contribute to a run's summary.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Report {
+    /// Scalar results by name.
+    pub quantities: BTreeMap<String, Estimate>,
+    /// Tensor results by name.
+    pub tensors: BTreeMap<String, TensorEstimate>,
+    /// Per-sample series for `timeseries.csv`, by column name.
+    pub series: BTreeMap<String, Vec<f64>>,
+    /// Anything else, keyed by name at the top level of `summary.json`.
+    pub extra: BTreeMap<String, serde_json::Value>,
+}
+
+/// A diagnostic that receives step events.
+pub trait Observer: Send {
+    /// Name used in reports and logs.
+    fn name(&self) -> &str;
+    /// Observe every this many steps.
+    fn every(&self) -> u64;
+    /// Whether samples must carry pair sums (virial, stored energy).
+    fn needs_pairs(&self) -> bool {
+        true
+    }
+    /// Production begins: the state just before the first production step.
+    /// Pair sums in this sample are not tallied.
+    fn begin(&mut self, _state: &Sample<'_>) {}
+    /// Receive one sample.
+    fn observe(&mut self, sample: &Sample<'_>);
+    /// Add results to the report at the end of the run (or when it stops early).
+    fn report(&self, report: &mut Report);
+}
+
+/// Facts about the scene an observer may need when it is built.
+#[derive(Clone, Debug)]
+pub struct ObserverContext {
+    /// Number of particles.
+    pub particles: usize,
+    /// Cell volume.
+    pub volume: f64,
+    /// Sphere diameter `sigma`.
+    pub diameter: f64,
+    /// Sphere mass `m`.
+    pub mass: f64,
+    /// Material density `rho_p = m / (pi sigma^3 / 6)`.
+    pub material_density: f64,
+    /// Shear rate.
+    pub shear_rate: f64,
+    /// Time step.
+    pub dt: f64,
+    /// The run's default sampling interval, in steps.
+    pub sample_every: u64,
+}
+
+/// An observer as named in a scene file (`[[observers]] type = "..."`).
+#[typetag::serde(tag = "type")]
+pub trait ObserverSpec: Debug + Send + Sync {
+    /// Build the observer for a scene.
+    fn build(&self, ctx: &ObserverContext) -> Box<dyn Observer>;
+}

@@ -1,0 +1,58 @@
+//! Particle state as structure-of-arrays columns.
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// Spheres stored column by column: the hot loops read only the columns they need.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Particles {
+    /// Centre positions inside the cell.
+    pub position: Vec<DVec3>,
+    /// Laboratory-frame velocities (mean flow included).
+    pub velocity: Vec<DVec3>,
+    /// Total force from the last force evaluation.
+    pub force: Vec<DVec3>,
+    /// Masses.
+    pub mass: Vec<f64>,
+    /// Radii.
+    pub radius: Vec<f64>,
+}
+
+impl Particles {
+    /// `n` equal spheres at the origin, at rest.
+    pub fn uniform(n: usize, diameter: f64, mass: f64) -> Self {
+        Self {
+            position: vec![DVec3::ZERO; n],
+            velocity: vec![DVec3::ZERO; n],
+            force: vec![DVec3::ZERO; n],
+            mass: vec![mass; n],
+            radius: vec![0.5 * diameter; n],
+        }
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Total momentum `sum m_i v_i`.
+    pub fn momentum(&self) -> DVec3 {
+        self.velocity
+            .iter()
+            .zip(&self.mass)
+            .map(|(v, m)| *v * *m)
+            .sum()
+    }
+
+    /// Bytes held by the columns (capacity, not length), for memory reports.
+    pub fn heap_bytes(&self) -> usize {
+        let v3 = std::mem::size_of::<DVec3>();
+        (self.position.capacity() + self.velocity.capacity() + self.force.capacity()) * v3
+            + (self.mass.capacity() + self.radius.capacity()) * std::mem::size_of::<f64>()
+    }
+}

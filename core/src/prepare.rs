@@ -1,0 +1,146 @@
+//! From a parsed [`Scene`] to a ready-to-run simulation with its observers.
+
+use crate::Rng;
+use crate::cell::LeesEdwardsCell;
+use crate::config::Scene;
+use crate::engine::{Simulation, World};
+use crate::error::ConfigError;
+use crate::initial::thermal_velocities;
+use crate::law_spec::Setup;
+use crate::observer::{Observer, ObserverContext, ObserverSpec};
+use crate::particles::Particles;
+use glam::DVec3;
+use rand::SeedableRng;
+
+/// Observers a scene gets when it lists none.
+pub const DEFAULT_OBSERVERS: [&str; 3] = ["stress", "velocity", "energy"];
+
+/// Steps of warm-up and of production.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunPlan {
+    /// Steps before observers start.
+    pub warmup_steps: u64,
+    /// Steps during which observers sample.
+    pub production_steps: u64,
+}
+
+/// A scene made ready to run.
+pub struct Prepared {
+    /// The scene as given.
+    pub scene: Scene,
+    /// The simulation, its law chosen.
+    pub sim: Box<dyn Simulation>,
+    /// The observers.
+    pub observers: Vec<Box<dyn Observer>>,
+    /// Warm-up and production steps.
+    pub plan: RunPlan,
+    /// Scene facts the observers were built with.
+    pub context: ObserverContext,
+}
+
+/// Build the world, the law's engine and the observers for a scene.
+pub fn prepare(scene: Scene) -> Result<Prepared, ConfigError> {
+    let sys = &scene.system;
+    let mass = sys.validate()?;
+    let edge = sys.cell_edge();
+    let cell = LeesEdwardsCell::new(DVec3::splat(edge), sys.shear_rate);
+    let mut rng = Rng::seed_from_u64(scene.seed);
+    let position = scene
+        .initial
+        .positions(sys.particles, sys.diameter, &cell, &mut rng)?;
+    let speed = match scene.initial.speed() {
+        Some(s) => crate::error::non_negative("initial.speed", s)?,
+        None if sys.shear_rate > 0.0 => sys.shear_rate * sys.diameter,
+        None => 1.0,
+    };
+    let mut particles = Particles::uniform(sys.particles, sys.diameter, mass);
+    particles.velocity = thermal_velocities(scene.seed, &position, &cell, speed);
+    particles.position = position;
+    let world = World {
+        particles,
+        cell,
+        time: 0.0,
+        step: 0,
+        dissipated: 0.0,
+        collisions: 0,
+    };
+    let run = &scene.run;
+    crate::error::positive("run.skin", run.skin)?;
+    if run.sample_every == 0 {
+        return Err(ConfigError::invalid(
+            "run.sample_every",
+            0,
+            "must be at least 1",
+        ));
+    }
+    let max_approach_speed = match run.max_approach_speed {
+        Some(v) => crate::error::positive("run.max_approach_speed", v)?,
+        None => 10.0 * speed.max(sys.shear_rate * sys.diameter),
+    };
+    let (warmup, production) = run.durations(sys.shear_rate)?;
+    if let Some(crate::thermostat::Thermostat::Isokinetic { kinetic_energy }) = scene.thermostat {
+        crate::error::positive("thermostat.kinetic_energy", kinetic_energy)?;
+    }
+    let setup = Setup {
+        world,
+        dt: run.dt,
+        steps_per_contact: run.steps_per_contact,
+        allow_coarse_dt: run.allow_coarse_dt,
+        skin: run.skin * sys.diameter,
+        thermostat: scene.thermostat.clone(),
+        reduced_mass: 0.5 * mass,
+        max_approach_speed,
+    };
+    let sim = scene.law.instantiate(setup)?;
+    let dt = sim.dt();
+    let steps = |t: f64| (t / dt).round() as u64;
+    let plan = RunPlan {
+        warmup_steps: steps(warmup),
+        production_steps: steps(production).max(1),
+    };
+    let context = ObserverContext {
+        particles: sys.particles,
+        volume: sim.world().cell.volume(),
+        diameter: sys.diameter,
+        mass,
+        material_density: mass / (std::f64::consts::PI / 6.0 * sys.diameter.powi(3)),
+        shear_rate: sys.shear_rate,
+        dt,
+        sample_every: run.sample_every,
+    };
+    let observers = if scene.observers.is_empty() {
+        default_observers()?
+            .iter()
+            .map(|o| o.build(&context))
+            .collect()
+    } else {
+        scene.observers.iter().map(|o| o.build(&context)).collect()
+    };
+    Ok(Prepared {
+        scene,
+        sim,
+        observers,
+        plan,
+        context,
+    })
+}
+
+fn default_observers() -> Result<Vec<Box<dyn ObserverSpec>>, ConfigError> {
+    DEFAULT_OBSERVERS
+        .iter()
+        .map(|name| {
+            toml::from_str::<ObserverTable>(&format!("o = {{ type = \"{name}\" }}"))
+                .map(|t| t.o)
+                .map_err(|e| {
+                    ConfigError::Unrunnable(format!(
+                        "default observer `{name}` is not linked into this program: {e}"
+                    ))
+                })
+        })
+        .collect()
+}
+
+#[derive(serde::Deserialize)]
+struct ObserverTable {
+    o: Box<dyn ObserverSpec>,
+}

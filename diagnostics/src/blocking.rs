@@ -1,0 +1,149 @@
+//! Means and standard errors of correlated time series by block averaging
+//! (Flyvbjerg & Petersen, J. Chem. Phys. 91, 461 (1989)).
+//!
+//! Consecutive samples of a run are correlated, so the naive error
+//! `s / sqrt(n)` is too small. Averaging neighbouring pairs of samples again
+//! and again, the naive error of the blocked series grows until the blocks are
+//! longer than the correlation time, then stays flat. We report the largest
+//! estimate over levels that still have at least [`MIN_BLOCKS`] blocks: a
+//! slightly conservative reading of the plateau.
+
+use shearcell_core::observer::Estimate;
+
+/// Fewest blocks a blocking level may have to count.
+pub const MIN_BLOCKS: usize = 32;
+
+/// Mean of a series (0 for an empty one).
+pub fn mean(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        0.0
+    } else {
+        x.iter().sum::<f64>() / x.len() as f64
+    }
+}
+
+/// Standard error of the mean of a correlated series.
+///
+/// Series too short to block ([`MIN_BLOCKS`] samples or fewer) get the naive
+/// error; a series of fewer than two samples gets infinity.
+pub fn standard_error(x: &[f64]) -> f64 {
+    if x.len() < 2 {
+        return f64::INFINITY;
+    }
+    let mut level: Vec<f64> = x.to_vec();
+    let mut best = naive_error(&level);
+    while level.len() / 2 >= MIN_BLOCKS {
+        level = level.chunks_exact(2).map(|p| 0.5 * (p[0] + p[1])).collect();
+        best = best.max(naive_error(&level));
+    }
+    best
+}
+
+fn naive_error(x: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let m = mean(x);
+    let var = x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n;
+    (var / (n - 1.0)).sqrt()
+}
+
+/// Mean and standard error of one series.
+pub fn estimate(x: &[f64]) -> Estimate {
+    Estimate {
+        mean: mean(x),
+        stderr: standard_error(x),
+    }
+}
+
+/// A function of several series' means, `f(<x_1>, ..., <x_k>)`, with its
+/// error by the delta method: the series `sum_k (df/dx_k) (x_k(t) - <x_k>)` is
+/// blocked like any other, so correlations between the inputs are kept.
+pub fn derived(columns: &[&[f64]], f: impl Fn(&[f64]) -> f64) -> Estimate {
+    let means: Vec<f64> = columns.iter().map(|c| mean(c)).collect();
+    let value = f(&means);
+    let n = columns.first().map_or(0, |c| c.len());
+    let gradient: Vec<f64> = (0..means.len())
+        .map(|k| {
+            let h = 1e-6 * means[k].abs().max(1e-300);
+            let mut up = means.clone();
+            let mut down = means.clone();
+            up[k] += h;
+            down[k] -= h;
+            (f(&up) - f(&down)) / (2.0 * h)
+        })
+        .collect();
+    let linear: Vec<f64> = (0..n)
+        .map(|t| {
+            columns
+                .iter()
+                .zip(&gradient)
+                .zip(&means)
+                .map(|((c, g), m)| g * (c[t] - m))
+                .sum()
+        })
+        .collect();
+    Estimate {
+        mean: value,
+        stderr: standard_error(&linear),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An AR(1) series x_t = a x_{t-1} + noise, whose true error of the mean is
+    /// known: var(mean) = sigma^2 / n * (1 + a)/(1 - a) with sigma^2 = 1/(1-a^2).
+    fn ar1(a: f64, n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        let mut uniform = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut x = 0.0;
+        (0..n)
+            .map(|_| {
+                // Sum of 12 uniforms: near-normal with unit variance.
+                let g: f64 = (0..12).map(|_| uniform()).sum::<f64>() - 6.0;
+                x = a * x + g;
+                x
+            })
+            .collect()
+    }
+
+    #[test]
+    fn blocking_recovers_the_error_of_a_correlated_series() {
+        let (a, n) = (0.9, 1 << 16);
+        let exact = ((1.0 / (1.0 - a * a)) / n as f64 * (1.0 + a) / (1.0 - a)).sqrt();
+        let x = ar1(a, n, 0x2545F4914F6CDD1D);
+        let got = standard_error(&x);
+        let naive = naive_error(&x);
+        assert!(
+            naive < 0.3 * exact,
+            "naive {naive} should underestimate {exact}"
+        );
+        assert!(
+            (got / exact - 1.0).abs() < 0.3,
+            "blocked {got} vs exact {exact}"
+        );
+    }
+
+    #[test]
+    fn derived_error_of_a_ratio_matches_propagation_for_independent_inputs() {
+        let x = ar1(0.0, 1 << 14, 1);
+        let y = ar1(0.0, 1 << 14, 2);
+        let xs: Vec<f64> = x.iter().map(|v| 10.0 + v).collect();
+        let ys: Vec<f64> = y.iter().map(|v| 5.0 + v).collect();
+        let r = derived(&[&xs, &ys], |m| m[0] / m[1]);
+        let (ex, ey) = (standard_error(&xs), standard_error(&ys));
+        let (mx, my) = (mean(&xs), mean(&ys));
+        let expect = ((ex / my).powi(2) + (mx * ey / (my * my)).powi(2)).sqrt();
+        assert!((r.mean - mx / my).abs() < 1e-12);
+        assert!(
+            (r.stderr / expect - 1.0).abs() < 0.25,
+            "{} vs {expect}",
+            r.stderr
+        );
+    }
+}

@@ -1,0 +1,21 @@
+//! # shearcell-diagnostics
+//!
+//! Observers that subscribe to step events and accumulate cumulative time and
+//! space averages with block-averaged standard errors:
+//!
+//! | name | observer | results |
+//! |---|---|---|
+//! | `stress` | [`stress`] | `stress`, `stress_kinetic`, `stress_collisional` tensors; `p_ij_reduced`, `pressure_reduced`, `n1_over_p`, `n2_over_p`, `friction_ratio`; `error_vs_time` |
+//! | `velocity` | [`velocity`] | `velocity_sq_{x,y,z}`, `rms_velocity`, `velocity_ratio`, `temperature_reduced` |
+//! | `energy` | [`energy`] | `kinetic_energy_density`, `potential_energy_density`, `total_energy_per_particle`, `collision_rate`, `shear_work_rate`, `dissipation_rate`, `energy_budget_closure` |
+
+//!
+//! [`theory`] gives the kinetic-theory predictions (Lun et al. 1984) they are
+//! compared with.
+
+pub mod blocking;
+pub mod energy;
+pub mod record;
+pub mod stress;
+pub mod theory;
+pub mod velocity;

@@ -1,0 +1,83 @@
+//! Named per-sample columns, shared by the observers.
+
+use crate::blocking::{estimate, standard_error};
+use shearcell_core::observer::{Estimate, Report, TensorEstimate};
+
+/// Per-sample values of a fixed set of named columns.
+#[derive(Clone, Debug, Default)]
+pub struct Columns {
+    names: Vec<String>,
+    data: Vec<Vec<f64>>,
+}
+
+impl Columns {
+    /// Columns with these names.
+    pub fn new<S: Into<String>>(names: impl IntoIterator<Item = S>) -> Self {
+        let names: Vec<String> = names.into_iter().map(Into::into).collect();
+        let data = vec![Vec::new(); names.len()];
+        Self { names, data }
+    }
+
+    /// Append one sample, one value per column in order.
+    pub fn push(&mut self, row: &[f64]) {
+        debug_assert_eq!(row.len(), self.data.len());
+        for (c, v) in self.data.iter_mut().zip(row) {
+            c.push(*v);
+        }
+    }
+
+    /// The series of a column.
+    pub fn get(&self, name: &str) -> &[f64] {
+        let k = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .unwrap_or_else(|| panic!("no column {name}"));
+        &self.data[k]
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.data.first().map_or(0, Vec::len)
+    }
+
+    /// True before the first sample.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Mean and error of a column.
+    pub fn estimate(&self, name: &str) -> Estimate {
+        estimate(self.get(name))
+    }
+
+    /// Copy every column into the report's time series.
+    pub fn export(&self, report: &mut Report) {
+        for (n, d) in self.names.iter().zip(&self.data) {
+            report.series.insert(n.clone(), d.clone());
+        }
+    }
+
+    /// The tensor whose components are the columns `{prefix}_{ab}`, a, b in x, y, z.
+    pub fn tensor(&self, prefix: &str) -> TensorEstimate {
+        let mut t = TensorEstimate::default();
+        for (a, ra) in AXES.iter().enumerate() {
+            for (b, rb) in AXES.iter().enumerate() {
+                let s = self.get(&format!("{prefix}_{ra}{rb}"));
+                t.mean[a][b] = crate::blocking::mean(s);
+                t.stderr[a][b] = standard_error(s);
+            }
+        }
+        t
+    }
+}
+
+/// Axis names in order.
+pub const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// Names `{prefix}_xx`, `{prefix}_xy`, ... in row-major order.
+pub fn tensor_names(prefix: &str) -> Vec<String> {
+    AXES.iter()
+        .flat_map(|a| AXES.iter().map(move |b| format!("{prefix}_{a}{b}")))
+        .collect()
+}

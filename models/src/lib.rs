@@ -1,0 +1,13 @@
+//! Contact laws for shearcell, each registered by name for scene files.
+//!
+//! | name | law | parameters |
+//! |---|---|---|
+//! | `latching_spring` | [`latching_spring`] with `K2 = K1/e^2` | `k1`, `e` |
+//! | `variable_e` | [`latching_spring`] with `K2 = K1 + S F_max` | `k1`, `s` |
+//!
+//! To add a law: implement [`shearcell_core::law::ContactLaw`], add a spec
+//! struct implementing [`shearcell_core::law_spec::LawSpec`] with
+//! `#[typetag::serde(name = "...")]`, and add a row to this table and to the
+//! registry test (`tests/tests/registry.rs`).
+
+pub mod latching_spring;
