@@ -123,6 +123,7 @@ impl<L: ContactLaw> Engine<L> {
                 &w.cell,
                 &self.list,
                 &mut self.history,
+                self.dt,
             )
         } else {
             accumulate::<L, false>(
@@ -131,6 +132,7 @@ impl<L: ContactLaw> Engine<L> {
                 &w.cell,
                 &self.list,
                 &mut self.history,
+                self.dt,
             )
         }
     }

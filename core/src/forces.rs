@@ -34,6 +34,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     cell: &LeesEdwardsCell,
     list: &VerletList,
     history: &mut [L::History],
+    dt: f64,
 ) -> PairTotals {
     let Particles {
         position,
@@ -73,6 +74,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
                 overlap: sum_radii - r,
                 approach_speed,
                 reduced_mass: mi * mj / (mi + mj),
+                dt,
             };
             let out = law.interact(&pair, h);
             totals.dissipated += out.dissipated;

@@ -165,6 +165,16 @@ pub enum LatticeKind {
     Fcc,
 }
 
+impl LatticeKind {
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            LatticeKind::Sc => "sc",
+            LatticeKind::Fcc => "fcc",
+        }
+    }
+}
+
 /// A regular lattice filling the cell.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -201,8 +211,8 @@ impl InitialSpec for Lattice {
                 "system.particles",
                 n,
                 format!(
-                    "a {:?} lattice needs N = {per_cell} k^3 (e.g. {}, {}, {})",
-                    self.kind,
+                    "an {} lattice needs N = {per_cell} k^3 (e.g. {}, {}, {})",
+                    self.kind.name(),
                     per_cell * 27,
                     per_cell * 64,
                     per_cell * 125
@@ -219,8 +229,8 @@ impl InitialSpec for Lattice {
                 "system.solids_fraction",
                 n as f64 * std::f64::consts::PI / 6.0 * diameter.powi(3) / cell.volume(),
                 format!(
-                    "too dense for a {:?} lattice: neighbours would overlap",
-                    self.kind
+                    "too dense for an {} lattice: neighbours would overlap",
+                    self.kind.name()
                 ),
             ));
         }

@@ -19,6 +19,8 @@ pub struct PairState {
     pub approach_speed: f64,
     /// Reduced mass `m_i m_j / (m_i + m_j)`.
     pub reduced_mass: f64,
+    /// The time step, for laws that integrate a rate (e.g. dashpot dissipation).
+    pub dt: f64,
 }
 
 /// What a law returns for one pair.

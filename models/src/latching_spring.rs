@@ -219,6 +219,7 @@ mod tests {
             overlap,
             approach_speed: 0.0,
             reduced_mass: 0.5,
+            dt: 1e-3,
         }
     }
 
