@@ -44,7 +44,10 @@ fn every_bad_scene_fails_cleanly_with_its_message() {
         if result.status.success() {
             failures.push(format!("{name}: exited 0"));
         } else if result.status.code() != Some(1) {
-            failures.push(format!("{name}: exit {:?} (a panic or a signal?)\n{stderr}", result.status));
+            failures.push(format!(
+                "{name}: exit {:?} (a panic or a signal?)\n{stderr}",
+                result.status
+            ));
         } else if stderr.contains("panicked") {
             failures.push(format!("{name}: panicked\n{stderr}"));
         } else if !stderr.contains(&expected) {

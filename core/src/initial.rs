@@ -69,11 +69,11 @@ impl InitialSpec for RandomPlacement {
         rng: &mut Rng,
     ) -> Result<Vec<DVec3>, ConfigError> {
         positive("initial.max_overlap", self.max_overlap)?;
-        let nu = n as f64 * std::f64::consts::PI / 6.0 * diameter.powi(3) / cell.volume();
+        let nu = solids_fraction(n, diameter, cell);
         if nu > RANDOM_MAX_SOLIDS_FRACTION {
             return Err(ConfigError::invalid(
                 "system.solids_fraction",
-                nu,
+                rounded(nu),
                 format!(
                     "random placement reaches at most {RANDOM_MAX_SOLIDS_FRACTION} (random close packing \
                      is near 0.64); use [initial] type = \"lattice\" with kind = \"fcc\" up to 0.74"
@@ -97,6 +97,15 @@ impl InitialSpec for RandomPlacement {
     fn speed(&self) -> Option<f64> {
         self.speed
     }
+}
+
+fn solids_fraction(n: usize, diameter: f64, cell: &LeesEdwardsCell) -> f64 {
+    n as f64 * std::f64::consts::PI / 6.0 * diameter.powi(3) / cell.volume()
+}
+
+/// A solids fraction recomputed from the cell, without the rounding noise.
+fn rounded(nu: f64) -> f64 {
+    (nu * 1e9).round() / 1e9
 }
 
 /// Push overlapping pairs apart until the largest overlap is below `tolerance` diameters.
@@ -227,7 +236,7 @@ impl InitialSpec for Lattice {
         if nearest < diameter {
             return Err(ConfigError::invalid(
                 "system.solids_fraction",
-                n as f64 * std::f64::consts::PI / 6.0 * diameter.powi(3) / cell.volume(),
+                rounded(solids_fraction(n, diameter, cell)),
                 format!(
                     "too dense for an {} lattice: neighbours would overlap",
                     self.kind.name()

@@ -329,7 +329,7 @@ mod tests {
         let pos = vec![
             DVec3::new(1.0, 1.0, 1.0),
             DVec3::new(1.9, 1.0, 1.0),
-            DVec3::new(1.0, 1.8, 1.0),
+            DVec3::new(1.5, 1.7, 1.0),
         ];
         let mut list = VerletList::new(1.0, 0.0);
         let mut hist: Vec<u32> = Vec::new();

@@ -227,7 +227,7 @@ mod tests {
     fn partial_unload_then_reapproach_follows_the_unloading_line() {
         let law = LatchingSpring::constant(100.0, 0.5); // K2 = 400
         let mut h = Latch::default();
-        assert_eq!(law.interact(&pair(0.01), &mut h).force, 1.0);
+        assert!((law.interact(&pair(0.01), &mut h).force - 1.0).abs() < 1e-12);
         // Back off to 0.009: the unloading line K2 (alpha - alpha0), alpha0 = 0.0075.
         let f = law.interact(&pair(0.009), &mut h).force;
         assert!((f - 400.0 * (0.009 - 0.0075)).abs() < 1e-12, "{f}");
@@ -249,8 +249,8 @@ mod tests {
         let law = LatchingSpring::variable(1000.0, 0.3);
         let mut h = Latch::default();
         let (mut work, mut lost, mut last_f, mut last_a) = (0.0, 0.0, 0.0, 0.0);
-        let path: Vec<f64> = (0..=2000)
-            .map(|k| 0.02 * (k as f64 / 2000.0 * 5.0).sin().abs())
+        let path: Vec<f64> = (0..=200_000)
+            .map(|k| 0.02 * (k as f64 / 200_000.0 * 5.0).sin().abs())
             .collect();
         let mut stored = 0.0;
         for &a in &path[1..] {

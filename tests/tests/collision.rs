@@ -1,0 +1,51 @@
+//! Head-on binary collisions with the partially-latching spring.
+
+use shearcell_core::law::ContactLaw;
+use shearcell_models::latching_spring::LatchingSpring;
+use shearcell_tests::head_on;
+
+#[test]
+fn restitution_is_sqrt_k1_over_k2_at_50_steps_per_contact() {
+    for e in [0.95, 0.8, 0.6, 0.3] {
+        let law = LatchingSpring::constant(4.0e5, e);
+        let t_c = law.contact_time(0.5, 1.0).unwrap();
+        for v0 in [0.3, 1.0, 3.0] {
+            let c = head_on(law, v0, t_c / 50.0);
+            assert!(
+                (c.restitution / e - 1.0).abs() < 0.005,
+                "e = {e}, v0 = {v0}: measured {}",
+                c.restitution
+            );
+        }
+    }
+}
+
+#[test]
+fn force_lasts_the_contact_time_of_physics_md() {
+    for e in [0.95, 0.6] {
+        let (k1, m_star): (f64, f64) = (4.0e5, 0.5);
+        let k2 = k1 / (e * e);
+        let t_c = std::f64::consts::FRAC_PI_2 * ((m_star / k1).sqrt() + (m_star / k2).sqrt());
+        let law = LatchingSpring::constant(k1, e);
+        assert!((law.contact_time(m_star, 1.0).unwrap() / t_c - 1.0).abs() < 1e-12);
+        let dt = t_c / 200.0;
+        let c = head_on(law, 1.0, dt);
+        assert!(
+            (c.force_duration - t_c).abs() <= 2.0 * dt,
+            "e = {e}: force for {} against t_c = {t_c}",
+            c.force_duration
+        );
+    }
+}
+
+#[test]
+fn restitution_error_shrinks_with_the_time_step() {
+    let law = LatchingSpring::constant(4.0e5, 0.8);
+    let t_c = law.contact_time(0.5, 1.0).unwrap();
+    let err = |n: f64| (head_on(law, 1.0, t_c / n).restitution - 0.8).abs();
+    let (coarse, fine) = (err(12.5), err(200.0));
+    assert!(
+        fine < coarse,
+        "error at 200 steps {fine} vs 12.5 steps {coarse}"
+    );
+}

@@ -1,0 +1,30 @@
+//! Total momentum is conserved without shear.
+
+use shearcell_core::config::Scene;
+use shearcell_core::prepare::prepare;
+use shearcell_core::run::run;
+use shearcell_tests::default_scene_with;
+
+#[test]
+fn total_momentum_is_conserved_without_shear() {
+    let text = default_scene_with(&[
+        ("shear_rate", "0.0"),
+        ("warmup_strain", "0.0"),
+        ("production_strain", "0.0"),
+    ])
+    .replace("warmup_strain = 0.0", "warmup_time = 0.0")
+    .replace("production_strain = 0.0", "production_time = 10.0");
+    let scene = Scene::from_toml(&text).unwrap();
+    let mut p = prepare(scene).unwrap();
+    let before = p.sim.world().particles.momentum();
+    let outcome = run(&mut p, &mut |_| {});
+    let world = p.sim.world();
+    assert!(
+        world.collisions > 1000,
+        "only {} collisions",
+        world.collisions
+    );
+    assert!(outcome.steps > 10_000);
+    let after = world.particles.momentum();
+    assert!((after - before).length() < 1e-10, "{before} -> {after}");
+}
