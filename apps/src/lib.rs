@@ -4,6 +4,7 @@
 //! is given), prints a table of results with errors and writes
 //! `summary.json` and `timeseries.csv` into `out/<scene-name>/`.
 
+pub mod bench;
 pub mod output;
 pub mod registry;
 pub mod runner;

@@ -33,6 +33,30 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Write a checkpoint (checkpoint.json in the output folder) every N steps.
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<u64>,
+        /// Continue the run whose checkpoint is in DIR (writes into DIR unless --out).
+        #[arg(long, value_name = "DIR", conflicts_with = "scene")]
+        resume: Option<PathBuf>,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Particle-steps per second of the benchmark scene (see bench/lammps/).
+    Bench {
+        /// Particle counts (cubes: 125, 1000, 8000, 64000).
+        #[arg(long, value_delimiter = ',', default_values_t = [125usize, 1000, 8000, 64000])]
+        n: Vec<usize>,
+        /// Solids fractions.
+        #[arg(long, value_delimiter = ',', default_values_t = [0.3f64, 0.5])]
+        nu: Vec<f64>,
+        /// Thread counts (default: 1 and all cores).
+        #[arg(long, value_delimiter = ',')]
+        threads: Vec<usize>,
+        /// Write the records as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
 }
 
@@ -67,28 +91,132 @@ fn init_logging(verbose: u8) {
 
 fn dispatch(command: Command) -> Result<()> {
     match command {
-        Command::Run { scene, out, quiet } => {
+        Command::Run {
+            scene,
+            out,
+            quiet,
+            checkpoint_every,
+            resume,
+            threads,
+        } => {
+            set_threads(threads)?;
+            run(scene, out, quiet, checkpoint_every, resume)
+        }
+        Command::Bench {
+            n,
+            nu,
+            threads,
+            json,
+        } => bench(n, nu, threads, json),
+    }
+}
+
+fn set_threads(threads: Option<usize>) -> Result<()> {
+    if let Some(t) = threads {
+        if t == 0 {
+            anyhow::bail!("--threads must be at least 1");
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()?;
+    }
+    Ok(())
+}
+
+fn run(
+    scene: Option<PathBuf>,
+    out: Option<PathBuf>,
+    quiet: bool,
+    checkpoint_every: Option<u64>,
+    resume: Option<PathBuf>,
+) -> Result<()> {
+    let (prepared, at, dir) = match &resume {
+        Some(dir) => {
+            let (p, at) = runner::load_checkpoint(dir)?;
+            (p, at, out.unwrap_or_else(|| dir.clone()))
+        }
+        None => {
             let scene = runner::load_scene(scene.as_deref())?;
             let dir = out.unwrap_or_else(|| runner::default_out_dir(&scene));
-            let bar = progress_bar(quiet);
-            let (summary, series) =
-                runner::execute(scene, &mut |p: shearcell_core::run::Progress| {
-                    bar.set_length(p.total);
-                    bar.set_position(p.done);
-                })?;
-            bar.finish_and_clear();
-            runner::write_outputs(&dir, &summary, &series)?;
-            print!("{}", table::render(&summary));
-            println!(
-                "\n{} steps, simulated time {:.3}, wall time {:.2} s; results in {}",
-                summary["steps"],
-                summary["simulated_time"].as_f64().unwrap_or(0.0),
-                summary["wall_seconds"].as_f64().unwrap_or(0.0),
-                dir.display()
-            );
-            Ok(())
+            (
+                shearcell_core::prepare::prepare(scene)?,
+                Default::default(),
+                dir,
+            )
         }
+    };
+    let bar = progress_bar(quiet);
+    let checkpoint_path = dir.join(runner::CHECKPOINT_FILE);
+    let mut write_error = None;
+    let mut on_checkpoint = |cp: &shearcell_core::run::Checkpoint| {
+        if let Err(e) = runner::write_checkpoint(&checkpoint_path, cp) {
+            write_error.get_or_insert(e);
+        }
+    };
+    let hooks = shearcell_core::run::Hooks {
+        progress: &mut |p| {
+            bar.set_length(p.total);
+            bar.set_position(p.done);
+        },
+        checkpoint_every,
+        on_checkpoint: &mut on_checkpoint,
+    };
+    let done = runner::execute_prepared(prepared, at, hooks);
+    bar.finish_and_clear();
+    if let Some(e) = write_error {
+        return Err(e.context("writing a checkpoint"));
     }
+    runner::write_outputs(&dir, &done.summary, &done.timeseries)?;
+    print!("{}", table::render(&done.summary));
+    if let Some(abort) = done.aborted {
+        if let Some(state) = &done.last_good {
+            runner::write_json(&dir.join(runner::LAST_GOOD_FILE), state)?;
+        }
+        anyhow::bail!(
+            "{abort}\nThe averages gathered so far are in {} (marked incomplete); the last good state is in {}",
+            dir.join("summary.json").display(),
+            dir.join(runner::LAST_GOOD_FILE).display()
+        );
+    }
+    println!(
+        "\n{} steps, simulated time {:.3}, wall time {:.2} s; results in {}",
+        done.summary["steps"],
+        done.summary["simulated_time"].as_f64().unwrap_or(0.0),
+        done.summary["wall_seconds"].as_f64().unwrap_or(0.0),
+        dir.display()
+    );
+    Ok(())
+}
+
+fn bench(n: Vec<usize>, nu: Vec<f64>, threads: Vec<usize>, json: Option<PathBuf>) -> Result<()> {
+    use shearcell_app::bench;
+    let all = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let threads = if threads.is_empty() {
+        vec![1, all]
+    } else {
+        threads
+    };
+    let mut threads = threads;
+    threads.dedup();
+    let records = if n.len() == 1 && nu.len() == 1 && threads.len() == 1 {
+        set_threads(Some(threads[0]))?;
+        vec![bench::measure(n[0], nu[0], threads[0])?]
+    } else {
+        eprintln!("{}", bench::header());
+        bench::measure_all(&n, &nu, &threads)?
+    };
+    println!("{}", bench::header());
+    for r in &records {
+        println!("{}", bench::row(r));
+    }
+    if let Some(path) = json {
+        let file = bench::BenchFile { records };
+        shearcell_app::output::write_atomic(
+            &path,
+            serde_json::to_string_pretty(&file)?.as_bytes(),
+        )?;
+    }
+    Ok(())
 }
 
 fn progress_bar(quiet: bool) -> ProgressBar {

@@ -6,7 +6,9 @@ use serde_json::{Value, json};
 use shearcell_core::config::Scene;
 use shearcell_core::observer::Estimate;
 use shearcell_core::prepare::{Prepared, prepare};
-use shearcell_core::run::{Progress, RunOutcome, report, run};
+use shearcell_core::run::{
+    Abort, Checkpoint, Hooks, Progress, Resume, RunOutcome, report, run_from,
+};
 use shearcell_diagnostics::theory::{RadialDistribution, lun_simple_shear};
 use std::path::{Path, PathBuf};
 
@@ -38,9 +40,36 @@ impl<F: FnMut(Progress)> ProgressSink for F {
 }
 
 /// Prepare and run a scene; returns the summary (as written to `summary.json`)
-/// and the run's time series as CSV.
+/// and the run's time series as CSV. A run stopped by a guard is an error.
 pub fn execute(scene: Scene, progress: &mut dyn ProgressSink) -> Result<(Value, String)> {
-    let mut prepared = prepare(scene)?;
+    let prepared = prepare(scene)?;
+    let mut no_checkpoints = |_: &Checkpoint| {};
+    let hooks = Hooks {
+        progress: &mut |p| progress.update(p),
+        checkpoint_every: None,
+        on_checkpoint: &mut no_checkpoints,
+    };
+    let done = execute_prepared(prepared, Resume::default(), hooks);
+    match done.aborted {
+        Some(a) => Err(a.into()),
+        None => Ok((done.summary, done.timeseries)),
+    }
+}
+
+/// A finished (or stopped) run.
+pub struct Finished {
+    /// `summary.json` (with `"complete": false` and the reason when stopped early).
+    pub summary: Value,
+    /// `timeseries.csv`.
+    pub timeseries: String,
+    /// Why the run stopped early.
+    pub aborted: Option<Abort>,
+    /// The last good state when it stopped early.
+    pub last_good: Option<Value>,
+}
+
+/// Run a prepared scene (fresh or restored from a checkpoint).
+pub fn execute_prepared(mut prepared: Prepared, resume: Resume, hooks: Hooks<'_>) -> Finished {
     tracing::info!(
         law = prepared.sim.law_name(),
         dt = prepared.sim.dt(),
@@ -48,8 +77,18 @@ pub fn execute(scene: Scene, progress: &mut dyn ProgressSink) -> Result<(Value, 
         production_steps = prepared.plan.production_steps,
         "prepared"
     );
-    let outcome = run(&mut prepared, &mut |p| progress.update(p));
-    Ok(summarize(&prepared, &outcome))
+    let outcome = run_from(&mut prepared, resume, hooks);
+    let (mut summary, timeseries) = summarize(&prepared, &outcome);
+    if let Some(a) = &outcome.aborted {
+        summary["complete"] = json!(false);
+        summary["stopped"] = json!(a.to_string());
+    }
+    Finished {
+        summary,
+        timeseries,
+        aborted: outcome.aborted,
+        last_good: outcome.last_good,
+    }
 }
 
 /// The summary of a finished run.
@@ -116,6 +155,38 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> (Value, String) {
 /// Default output folder for a scene: `out/<name>/`.
 pub fn default_out_dir(scene: &Scene) -> PathBuf {
     PathBuf::from("out").join(&scene.name)
+}
+
+/// The checkpoint file inside an output folder.
+pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+/// The last good state of a run stopped by a guard.
+pub const LAST_GOOD_FILE: &str = "last_good_state.json";
+
+/// Write a value as JSON, atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    write_atomic(path, serde_json::to_string(value)?.as_bytes())
+}
+
+/// Write a checkpoint, atomically.
+pub fn write_checkpoint(path: &Path, cp: &Checkpoint) -> Result<()> {
+    write_json(path, cp)
+}
+
+/// Rebuild a run from the checkpoint in `dir`.
+pub fn load_checkpoint(dir: &Path) -> Result<(Prepared, Resume)> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let cp: Checkpoint =
+        serde_json::from_str(&text).with_context(|| format!("in {}", path.display()))?;
+    let scene: Scene = serde_json::from_value(cp.scene.clone())
+        .with_context(|| format!("the scene in {}", path.display()))?;
+    let mut prepared = prepare(scene)?;
+    let at = prepared
+        .restore(cp)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("restoring {}", path.display()))?;
+    Ok((prepared, at))
 }
 
 /// Write `summary.json` and `timeseries.csv` into `dir`.

@@ -167,6 +167,10 @@ pub struct RunSettings {
     /// Neighbour-list skin in diameters (default 0.15).
     #[serde(default = "default_skin")]
     pub skin: f64,
+    /// Stop the run when two spheres overlap by more than this many diameters
+    /// (default 0.1 for contact laws; off for potentials unless given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_overlap: Option<f64>,
     /// Largest approach speed the run is expected to see, for laws whose
     /// contact time depends on it (default 10 shear_rate * diameter).
     #[serde(default, skip_serializing_if = "Option::is_none")]

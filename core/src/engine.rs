@@ -1,12 +1,17 @@
 //! The simulation state and the velocity-Verlet step, generic over the law.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{PairTotals, accumulate};
+use crate::forces::{CHUNK, PairScratch, PairTotals, accumulate};
 use crate::law::ContactLaw;
 use crate::neighbour::{CellTooSmall, VerletList};
 use crate::particles::Particles;
 use crate::thermostat::Thermostat;
+use glam::DVec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Fewest particles for which the per-particle loops run in parallel.
+const PARALLEL_MIN: usize = 4 * CHUNK;
 
 /// Everything that evolves in a run, apart from the law's per-pair history.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -45,6 +50,9 @@ pub trait Simulation: Send {
     fn step(&mut self, tally: bool);
     /// The state.
     fn world(&self) -> &World;
+    /// The state, to change from outside (tests, tools). Forces and the
+    /// neighbour list are brought up to date at the next step.
+    fn world_mut(&mut self) -> &mut World;
     /// Pair sums of the last step.
     fn pairs(&self) -> &PairTotals;
     /// Time step.
@@ -57,6 +65,56 @@ pub trait Simulation: Send {
     fn list_builds(&self) -> u64;
     /// Shortest binary contact duration of the law, if it has one.
     fn contact_time(&self) -> Option<f64>;
+    /// Largest distance any particle moved in the last step.
+    fn largest_step(&self) -> f64;
+    /// Neighbour-list skin (length units).
+    fn skin(&self) -> f64;
+    /// Start (or stop) timing the phases of each step.
+    fn set_profiling(&mut self, on: bool);
+    /// Seconds spent in each phase since profiling started.
+    fn phase_seconds(&self) -> PhaseSeconds;
+    /// The whole evolving state: world, neighbour list and contact history.
+    fn save_state(&self) -> serde_json::Value;
+    /// Continue from a state written by [`save_state`](Self::save_state).
+    fn restore_state(&mut self, state: serde_json::Value) -> Result<(), String>;
+    /// Bytes held by the particle columns, the neighbour list and the history.
+    fn heap_bytes(&self) -> usize;
+    /// Keep a copy of the current state as the last good one.
+    fn remember_good(&mut self);
+    /// The last good state (as [`save_state`](Self::save_state) writes it), if kept.
+    fn good_state(&self) -> Option<serde_json::Value>;
+}
+
+/// Wall-clock seconds spent in each phase of the step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseSeconds {
+    /// Neighbour-list rebuilds.
+    pub neighbour: f64,
+    /// The pair loop.
+    pub forces: f64,
+    /// Kicks, drifts, boundary wraps and the thermostat.
+    pub integration: f64,
+}
+
+/// Adds the time since the last lap to a phase, when profiling.
+struct Stopwatch(Option<std::time::Instant>);
+
+impl Stopwatch {
+    fn lap(&mut self, phase: &mut f64) {
+        if let Some(last) = self.0 {
+            let now = std::time::Instant::now();
+            *phase += (now - last).as_secs_f64();
+            self.0 = Some(now);
+        }
+    }
+}
+
+/// The part of an engine that a checkpoint holds.
+#[derive(Clone, Serialize, Deserialize)]
+struct EngineState<H> {
+    world: World,
+    list: VerletList,
+    history: Vec<H>,
 }
 
 /// A world stepped with law `L`.
@@ -68,7 +126,11 @@ pub struct Engine<L: ContactLaw> {
     dt: f64,
     thermostat: Option<Thermostat>,
     last: PairTotals,
+    scratch: PairScratch,
     pub(crate) contact_time: Option<f64>,
+    largest_step_sq: f64,
+    profile: Option<PhaseSeconds>,
+    good: Option<EngineState<L::History>>,
 }
 
 impl<L: ContactLaw> Engine<L> {
@@ -93,7 +155,11 @@ impl<L: ContactLaw> Engine<L> {
             dt,
             thermostat,
             last: PairTotals::default(),
+            scratch: PairScratch::default(),
             contact_time: None,
+            largest_step_sq: 0.0,
+            profile: None,
+            good: None,
         };
         engine.list.rebuild(
             &engine.world.cell,
@@ -114,6 +180,14 @@ impl<L: ContactLaw> Engine<L> {
         &self.history
     }
 
+    fn state(&self) -> EngineState<L::History> {
+        EngineState {
+            world: self.world.clone(),
+            list: self.list.clone(),
+            history: self.history.clone(),
+        }
+    }
+
     fn forces(&mut self, tally: bool) -> PairTotals {
         let w = &mut self.world;
         if tally {
@@ -124,6 +198,7 @@ impl<L: ContactLaw> Engine<L> {
                 &self.list,
                 &mut self.history,
                 self.dt,
+                &mut self.scratch,
             )
         } else {
             accumulate::<L, false>(
@@ -133,6 +208,7 @@ impl<L: ContactLaw> Engine<L> {
                 &self.list,
                 &mut self.history,
                 self.dt,
+                &mut self.scratch,
             )
         }
     }
@@ -140,38 +216,69 @@ impl<L: ContactLaw> Engine<L> {
     fn kick(&mut self) {
         let p = &mut self.world.particles;
         let half = 0.5 * self.dt;
-        for ((v, f), m) in p.velocity.iter_mut().zip(&p.force).zip(&p.mass) {
-            *v += *f * (half / m);
+        let kick = |(v, (f, m)): (&mut DVec3, (&DVec3, &f64))| *v += *f * (half / m);
+        if p.len() >= PARALLEL_MIN {
+            p.velocity
+                .par_iter_mut()
+                .zip(p.force.par_iter().zip(&p.mass))
+                .with_min_len(CHUNK)
+                .for_each(kick);
+        } else {
+            p.velocity
+                .iter_mut()
+                .zip(p.force.iter().zip(&p.mass))
+                .for_each(kick);
         }
     }
 
+    /// Move every particle, wrap it into the cell, and track its peculiar
+    /// displacement for the neighbour list.
     fn drift(&mut self) {
         let dt = self.dt;
         let cell = &self.world.cell;
         let gdot = cell.shear_rate;
         let p = &mut self.world.particles;
-        for ((r, v), d) in p
-            .position
-            .iter_mut()
-            .zip(p.velocity.iter_mut())
-            .zip(self.list.displacement.iter_mut())
-        {
+        let drift = |((r, v), d): ((&mut DVec3, &mut DVec3), &mut DVec3)| {
             // Peculiar displacement, with the mean flow at the mid-step height.
             let mut step = *v * dt;
             step.x -= gdot * (r.y + 0.5 * step.y) * dt;
             *d += step;
-            *r += *v * dt;
+            let moved = *v * dt;
+            *r += moved;
             cell.wrap(r, v);
-        }
+            (d.length_squared(), moved.length_squared())
+        };
+        let max2 = |a: (f64, f64), b: (f64, f64)| (a.0.max(b.0), a.1.max(b.1));
+        let largest = if p.len() >= PARALLEL_MIN {
+            p.position
+                .par_iter_mut()
+                .zip(p.velocity.par_iter_mut())
+                .zip(self.list.displacement.par_iter_mut())
+                .with_min_len(CHUNK)
+                .map(drift)
+                .reduce(|| (0.0, 0.0), max2)
+        } else {
+            p.position
+                .iter_mut()
+                .zip(p.velocity.iter_mut())
+                .zip(self.list.displacement.iter_mut())
+                .map(drift)
+                .fold((0.0, 0.0), max2)
+        };
+        self.list.largest_displacement_sq = largest.0;
+        self.largest_step_sq = largest.1;
         self.list.age += dt;
     }
 }
 
 impl<L: ContactLaw> Simulation for Engine<L> {
     fn step(&mut self, tally: bool) {
+        let mut phases = self.profile.unwrap_or_default();
+        let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
         self.kick();
         self.world.cell.advance(self.dt);
         self.drift();
+        clock.lap(&mut phases.integration);
         if self.list.is_stale(self.world.cell.shear_rate) {
             self.list.rebuild(
                 &self.world.cell,
@@ -179,10 +286,16 @@ impl<L: ContactLaw> Simulation for Engine<L> {
                 &mut self.history,
             );
         }
+        clock.lap(&mut phases.neighbour);
         self.last = self.forces(tally);
+        clock.lap(&mut phases.forces);
         self.kick();
         if let Some(t) = &self.thermostat {
             t.apply(&mut self.world);
+        }
+        clock.lap(&mut phases.integration);
+        if self.profile.is_some() {
+            self.profile = Some(phases);
         }
         let w = &mut self.world;
         w.time += self.dt;
@@ -193,6 +306,11 @@ impl<L: ContactLaw> Simulation for Engine<L> {
 
     fn world(&self) -> &World {
         &self.world
+    }
+
+    fn world_mut(&mut self) -> &mut World {
+        self.list.invalidate();
+        &mut self.world
     }
 
     fn pairs(&self) -> &PairTotals {
@@ -217,5 +335,53 @@ impl<L: ContactLaw> Simulation for Engine<L> {
 
     fn contact_time(&self) -> Option<f64> {
         self.contact_time
+    }
+
+    fn largest_step(&self) -> f64 {
+        self.largest_step_sq.sqrt()
+    }
+
+    fn skin(&self) -> f64 {
+        self.list.skin
+    }
+
+    fn set_profiling(&mut self, on: bool) {
+        self.profile = on.then(PhaseSeconds::default);
+    }
+
+    fn phase_seconds(&self) -> PhaseSeconds {
+        self.profile.unwrap_or_default()
+    }
+
+    fn save_state(&self) -> serde_json::Value {
+        serde_json::to_value(self.state()).unwrap_or(serde_json::Value::Null)
+    }
+
+    fn remember_good(&mut self) {
+        self.good = Some(self.state());
+    }
+
+    fn good_state(&self) -> Option<serde_json::Value> {
+        self.good
+            .as_ref()
+            .and_then(|s| serde_json::to_value(s).ok())
+    }
+
+    fn restore_state(&mut self, state: serde_json::Value) -> Result<(), String> {
+        let s: EngineState<L::History> =
+            serde_json::from_value(state).map_err(|e| e.to_string())?;
+        if s.world.particles.len() != self.world.particles.len()
+            || s.history.len() != s.list.pairs()
+        {
+            return Err("the checkpoint does not match this scene".into());
+        }
+        self.world = s.world;
+        self.list = s.list;
+        self.history = s.history;
+        Ok(())
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.world.particles.heap_bytes() + self.list.heap_bytes() + self.history_bytes()
     }
 }

@@ -9,6 +9,7 @@ use crate::law::{ContactLaw, PairState};
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 
 /// Sums over pairs from one force evaluation.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -23,11 +24,57 @@ pub struct PairTotals {
     pub stored_energy: f64,
     /// Tallied only when asked: pairs with a non-zero force.
     pub active_pairs: u64,
-    /// Tallied only when asked: the largest overlap over all pairs, and the pair.
+    /// The largest overlap over all pairs in range, and the pair (every step:
+    /// the run-time guards read it).
     pub max_overlap: (f64, u32, u32),
 }
 
+impl PairTotals {
+    /// Add another chunk's sums (chunks are combined in a fixed order).
+    fn merge(&mut self, o: &PairTotals) {
+        self.dissipated += o.dissipated;
+        self.new_contacts += o.new_contacts;
+        self.virial += o.virial;
+        self.stored_energy += o.stored_energy;
+        self.active_pairs += o.active_pairs;
+        if o.max_overlap.0 > self.max_overlap.0 {
+            self.max_overlap = o.max_overlap;
+        }
+    }
+}
+
+/// Particles per chunk of the pair loop. It does not depend on the number of
+/// threads, so neither do the sums: a run gives the same bits on 1 or 2 threads.
+pub const CHUNK: usize = 1024;
+
+/// Reused buffers of the pair loop.
+#[derive(Clone, Debug, Default)]
+pub struct PairScratch {
+    /// Per chunk: forces on particles past the chunk's end (`j > i`), applied
+    /// after all chunks in chunk order.
+    spill: Vec<Vec<(u32, DVec3)>>,
+    /// Per chunk sums.
+    totals: Vec<PairTotals>,
+}
+
+/// The read-only inputs of the pair loop.
+struct Inputs<'a, L> {
+    law: &'a L,
+    position: &'a [DVec3],
+    velocity: &'a [DVec3],
+    mass: &'a [f64],
+    radius: &'a [f64],
+    cell: &'a LeesEdwardsCell,
+    list: &'a VerletList,
+    dt: f64,
+}
+
 /// Zero the forces, then add every listed pair's force.
+///
+/// Rows of the half list are processed in fixed chunks of [`CHUNK`] particles,
+/// in parallel when there is more than one. Inside a chunk, the reaction on a
+/// partner in the same chunk is added at once; a reaction on a later chunk's
+/// particle is spilled and added after all chunks, in chunk order.
 pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
@@ -35,6 +82,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     list: &VerletList,
     history: &mut [L::History],
     dt: f64,
+    scratch: &mut PairScratch,
 ) -> PairTotals {
     let Particles {
         position,
@@ -43,18 +91,78 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
         mass,
         radius,
     } = particles;
+    let n = position.len();
+    let chunks = n.div_ceil(CHUNK);
+    scratch.spill.resize_with(chunks, Vec::new);
+    let inputs = Inputs {
+        law,
+        position,
+        velocity,
+        mass,
+        radius,
+        cell,
+        list,
+        dt,
+    };
+    let mut totals = PairTotals::default();
+    if chunks == 1 {
+        totals = chunk::<L, TALLY>(&inputs, 0, force, history, &mut scratch.spill[0]);
+    } else {
+        let mut rows: Vec<&mut [L::History]> = Vec::with_capacity(chunks);
+        let mut rest = history;
+        for c in 0..chunks {
+            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+            let len = (list.start[hi] - list.start[lo]) as usize;
+            let (mine, others) = rest.split_at_mut(len);
+            rows.push(mine);
+            rest = others;
+        }
+        force
+            .par_chunks_mut(CHUNK)
+            .zip(rows.into_par_iter())
+            .zip(scratch.spill.par_iter_mut())
+            .enumerate()
+            .map(|(c, ((f, h), spill))| chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill))
+            .collect_into_vec(&mut scratch.totals);
+        for t in &scratch.totals {
+            totals.merge(t);
+        }
+    }
+    for spill in &scratch.spill[..chunks] {
+        for &(j, f) in spill {
+            force[j as usize] -= f;
+        }
+    }
+    totals
+}
+
+/// One chunk of rows, starting at particle `base`; `force` and `history` are
+/// the chunk's own slices.
+fn chunk<L: ContactLaw, const TALLY: bool>(
+    inp: &Inputs<'_, L>,
+    base: usize,
+    force: &mut [DVec3],
+    history: &mut [L::History],
+    spill: &mut Vec<(u32, DVec3)>,
+) -> PairTotals {
+    let (position, velocity, mass, radius) = (inp.position, inp.velocity, inp.mass, inp.radius);
+    let (law, cell, list) = (inp.law, inp.cell, inp.list);
     force.iter_mut().for_each(|f| *f = DVec3::ZERO);
+    spill.clear();
+    let end = base + force.len();
+    let first_pair = list.start[base] as usize;
     let mut totals = PairTotals::default();
     let jump = cell.image_velocity();
-    for i in 0..position.len() {
+    for i in base..end {
         let (ri, vi, mi, ai) = (position[i], velocity[i], mass[i], radius[i]);
         let mut fi = DVec3::ZERO;
         let row = list.start[i] as usize..list.start[i + 1] as usize;
-        for (&j, h) in list.partner[row.clone()].iter().zip(&mut history[row]) {
+        let own = row.start - first_pair..row.end - first_pair;
+        for (&j, h) in list.partner[row].iter().zip(&mut history[own]) {
             let j = j as usize;
             let sum_radii = ai + radius[j];
             let range = law.range(sum_radii);
-            let (d, row) = cell.minimum_image(ri - position[j]);
+            let (d, image_row) = cell.minimum_image(ri - position[j]);
             let r2 = d.length_squared();
             if r2 >= range * range {
                 *h = L::History::default();
@@ -63,7 +171,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
             let r = r2.sqrt();
             let approach_speed = if L::NEEDS_VELOCITY {
                 let mut dv = vi - velocity[j];
-                dv.x -= row * jump;
+                dv.x -= image_row * jump;
                 -dv.dot(d) / r
             } else {
                 0.0
@@ -74,24 +182,32 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
                 overlap: sum_radii - r,
                 approach_speed,
                 reduced_mass: mi * mj / (mi + mj),
-                dt,
+                dt: inp.dt,
             };
             let out = law.interact(&pair, h);
             totals.dissipated += out.dissipated;
             totals.new_contacts += out.new_contact as u64;
-            let f = d * (out.force / r);
-            fi += f;
-            force[j] -= f;
-            if TALLY {
-                totals.virial += DMat3::from_cols(d * f.x, d * f.y, d * f.z);
-                totals.stored_energy += out.energy;
-                totals.active_pairs += (out.force != 0.0) as u64;
-                if pair.overlap > totals.max_overlap.0 {
-                    totals.max_overlap = (pair.overlap, i as u32, j as u32);
+            if out.force != 0.0 {
+                let f = d * (out.force / r);
+                fi += f;
+                if j < end {
+                    force[j - base] -= f;
+                } else {
+                    spill.push((j as u32, f));
+                }
+                if TALLY {
+                    totals.virial += DMat3::from_cols(d * f.x, d * f.y, d * f.z);
+                    totals.active_pairs += 1;
                 }
             }
+            if TALLY {
+                totals.stored_energy += out.energy;
+            }
+            if pair.overlap > totals.max_overlap.0 {
+                totals.max_overlap = (pair.overlap, i as u32, j as u32);
+            }
         }
-        force[i] += fi;
+        force[i - base] += fi;
     }
     totals
 }

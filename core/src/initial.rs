@@ -154,6 +154,7 @@ fn remove_overlaps(
             *r += *p;
             *d += *p;
             still.wrap(r, &mut zero);
+            list.largest_displacement_sq = list.largest_displacement_sq.max(d.length_squared());
         }
     }
     Err(ConfigError::Unrunnable(format!(

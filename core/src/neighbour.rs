@@ -25,7 +25,7 @@ pub struct CellTooSmall {
 
 /// A half Verlet list in compressed-row form, with the bookkeeping that decides
 /// when it must be rebuilt.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct VerletList {
     /// Largest centre distance at which any pair interacts.
     pub interaction_range: f64,
@@ -37,6 +37,9 @@ pub struct VerletList {
     pub partner: Vec<u32>,
     /// Peculiar displacement of each particle since the last build.
     pub displacement: Vec<DVec3>,
+    /// Largest squared entry of `displacement`, kept up to date by whoever
+    /// moves the particles.
+    pub largest_displacement_sq: f64,
     /// Time since the last build.
     pub age: f64,
     /// How many times the list has been built.
@@ -91,15 +94,16 @@ impl VerletList {
         if self.start.is_empty() {
             return true;
         }
-        let d_max = self
-            .displacement
-            .iter()
-            .map(|d| d.length_squared())
-            .fold(0.0, f64::max)
-            .sqrt();
+        let d_max = self.largest_displacement_sq.sqrt();
         let bound =
             2.0 * d_max + shear_rate.abs() * self.age * (self.interaction_range + 2.0 * d_max);
-        bound >= self.skin
+        // Written so that a NaN bound (e.g. after `invalidate`) counts as stale.
+        bound >= self.skin || bound.is_nan()
+    }
+
+    /// Force a rebuild at the next check (histories of listed pairs are kept).
+    pub fn invalidate(&mut self) {
+        self.largest_displacement_sq = f64::INFINITY;
     }
 
     /// Rebuild from the positions, carrying each surviving pair's history over.
@@ -126,6 +130,7 @@ impl VerletList {
         }
         self.displacement.clear();
         self.displacement.resize(position.len(), DVec3::ZERO);
+        self.largest_displacement_sq = 0.0;
         self.age = 0.0;
         self.builds += 1;
     }

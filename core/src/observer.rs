@@ -80,6 +80,18 @@ pub trait Observer: Send {
     fn observe(&mut self, sample: &Sample<'_>);
     /// Add results to the report at the end of the run (or when it stops early).
     fn report(&self, report: &mut Report);
+    /// The accumulated state, for checkpoints; `None` when this observer
+    /// cannot be checkpointed (a run with it cannot be resumed).
+    fn save(&self) -> Option<serde_json::Value> {
+        None
+    }
+    /// Continue from a state written by [`save`](Self::save).
+    fn restore(&mut self, _state: serde_json::Value) -> Result<(), String> {
+        Err(format!(
+            "observer `{}` cannot resume from a checkpoint",
+            self.name()
+        ))
+    }
 }
 
 /// Facts about the scene an observer may need when it is built.

@@ -12,6 +12,9 @@ use crate::particles::Particles;
 use glam::DVec3;
 use rand::SeedableRng;
 
+/// Largest overlap allowed by default for contact laws, in diameters.
+pub const DEFAULT_MAX_OVERLAP: f64 = 0.1;
+
 /// Observers a scene gets when it lists none.
 pub const DEFAULT_OBSERVERS: [&str; 3] = ["stress", "velocity", "energy"];
 
@@ -22,6 +25,15 @@ pub struct RunPlan {
     pub warmup_steps: u64,
     /// Steps during which observers sample.
     pub production_steps: u64,
+}
+
+/// Limits the run loop checks as it goes (see [`crate::run`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Guards {
+    /// Largest overlap allowed, in diameters (none for potentials).
+    pub max_overlap: Option<f64>,
+    /// Steps per window of the steady-state guard (none without shear or with a thermostat).
+    pub runaway_window_steps: Option<u64>,
 }
 
 /// A scene made ready to run.
@@ -36,6 +48,8 @@ pub struct Prepared {
     pub plan: RunPlan,
     /// Scene facts the observers were built with.
     pub context: ObserverContext,
+    /// Run-time guards.
+    pub guards: Guards,
 }
 
 /// Build the world, the law's engine and the observers for a scene.
@@ -108,6 +122,16 @@ pub fn prepare(scene: Scene) -> Result<Prepared, ConfigError> {
         dt,
         sample_every: run.sample_every,
     };
+    let max_overlap = match run.max_overlap {
+        Some(f) => Some(crate::error::positive("run.max_overlap", f)?),
+        None => sim.contact_time().map(|_| DEFAULT_MAX_OVERLAP),
+    };
+    let runaway_window_steps = (sys.shear_rate > 0.0 && scene.thermostat.is_none())
+        .then(|| ((crate::run::RUNAWAY_WINDOW_STRAIN / sys.shear_rate / dt).round() as u64).max(1));
+    let guards = Guards {
+        max_overlap,
+        runaway_window_steps,
+    };
     let observers = if scene.observers.is_empty() {
         default_observers()?
             .iter()
@@ -122,6 +146,7 @@ pub fn prepare(scene: Scene) -> Result<Prepared, ConfigError> {
         observers,
         plan,
         context,
+        guards,
     })
 }
 

@@ -1,8 +1,19 @@
-//! The run loop: warm-up, then production with observers.
+//! The run loop: warm-up, then production with observers; run-time guards;
+//! checkpoints.
+//!
+//! Guards, checked cheaply as the run goes, stop it with a [`Abort`] that
+//! names the step, the particles and the likely cause:
+//! * a non-finite position, velocity or force (every [`GUARD_EVERY`] steps);
+//! * an overlap above `run.max_overlap` diameters (every step);
+//! * a particle moving more than the neighbour skin in one step (every step);
+//! * no steady state: under shear, the total energy rising window after
+//!   window (each [`RUNAWAY_WINDOW_STRAIN`] of strain) while contacts
+//!   dissipate little of the rise.
 
 use crate::engine::Simulation;
 use crate::observer::{Observer, Report, Sample};
 use crate::prepare::Prepared;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// How a run went.
@@ -14,8 +25,13 @@ pub struct RunOutcome {
     pub simulated_time: f64,
     /// Simulated production time.
     pub production_time: f64,
-    /// Wall-clock seconds in all.
+    /// Wall-clock seconds in all (including earlier legs of a resumed run).
     pub wall_seconds: f64,
+    /// Why the run stopped early, if it did.
+    pub aborted: Option<Abort>,
+    /// The engine state at the last guard check that passed, when the run
+    /// stopped early (for inspection; it holds no observer averages).
+    pub last_good: Option<serde_json::Value>,
 }
 
 /// Progress of a run, for a progress bar.
@@ -29,58 +45,342 @@ pub struct Progress {
 
 /// Steps between progress reports.
 const PROGRESS_EVERY: u64 = 1000;
+/// Steps between the scans for non-finite values (each passed scan keeps a
+/// copy of the state as the last good one).
+pub const GUARD_EVERY: u64 = 1000;
+/// Strain per window of the steady-state guard.
+pub const RUNAWAY_WINDOW_STRAIN: f64 = 5.0;
+/// Consecutive windows of runaway heating that stop a run.
+pub const RUNAWAY_WINDOWS: u32 = 3;
 
-/// Run warm-up and production, feeding due observers.
-pub fn run(p: &mut Prepared, progress: &mut dyn FnMut(Progress)) -> RunOutcome {
-    let start = Instant::now();
-    let total = p.plan.warmup_steps + p.plan.production_steps;
-    let mut done = 0;
-    for _ in 0..p.plan.warmup_steps {
-        p.sim.step(false);
-        done += 1;
-        if done % PROGRESS_EVERY == 0 {
-            progress(Progress { done, total });
+/// Why a run stopped early.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum Abort {
+    /// A non-finite number in the state.
+    #[error(
+        "step {step}: particle {particle} has a non-finite {what}; the integration blew up. \
+         Likely cause: a time step too coarse for the stiffness (lower run.dt or raise \
+         run.steps_per_contact), or a NaN in the input"
+    )]
+    NonFinite {
+        /// Step.
+        step: u64,
+        /// Particle index.
+        particle: usize,
+        /// `position`, `velocity` or `force`.
+        what: &'static str,
+    },
+    /// Two particles overlap far more than a rigid-sphere model allows.
+    #[error(
+        "step {step}: particles {i} and {j} overlap by {overlap:.4} diameters, more than \
+         run.max_overlap = {limit}. Likely cause: contacts too soft for this shear rate (raise \
+         law.k1 or lower system.shear_rate) or a time step too coarse (lower run.dt)"
+    )]
+    Overlap {
+        /// Step.
+        step: u64,
+        /// First particle.
+        i: u32,
+        /// Second particle.
+        j: u32,
+        /// Overlap in diameters.
+        overlap: f64,
+        /// The limit in diameters.
+        limit: f64,
+    },
+    /// A particle moved more than the skin in one step.
+    #[error(
+        "step {step}: particle {particle} moved {distance:.4} in one step, more than the \
+         neighbour skin {skin:.4}; pairs may have been missed. Likely cause: a time step far too \
+         coarse or an exploding force (lower run.dt); a larger run.skin only hides it"
+    )]
+    Jump {
+        /// Step.
+        step: u64,
+        /// Particle.
+        particle: usize,
+        /// Distance moved.
+        distance: f64,
+        /// Skin.
+        skin: f64,
+    },
+    /// The energy keeps rising: no steady state.
+    #[error(
+        "step {step}: no steady state: the total energy rose by {rise_percent:.0} % in each of the \
+         last {RUNAWAY_WINDOWS} windows of {RUNAWAY_WINDOW_STRAIN} strain while contacts \
+         dissipated only {dissipated_percent:.1} % of the rise. Elastic or nearly elastic spheres \
+         (e = 1) heat up without bound under shear: use e < 1, or a thermostat"
+    )]
+    Runaway {
+        /// Step.
+        step: u64,
+        /// Rise of the total energy in the last window, per cent.
+        rise_percent: f64,
+        /// Energy dissipated in the last window, per cent of the rise.
+        dissipated_percent: f64,
+    },
+}
+
+/// Everything needed to continue a run exactly where it stopped.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Version that wrote it.
+    pub shearcell_version: String,
+    /// The scene (as resolved by serde).
+    pub scene: serde_json::Value,
+    /// Steps of the plan already taken (warm-up and production together).
+    pub steps_done: u64,
+    /// Simulated time at which production began, once it has.
+    pub production_start: Option<f64>,
+    /// Wall-clock seconds spent so far.
+    pub wall_seconds: f64,
+    /// Steady-state guard: energy and dissipation at the start of the current
+    /// window, and windows flagged in a row.
+    pub runaway: RunawayWatch,
+    /// Engine state (world, neighbour list, contact history).
+    pub engine: serde_json::Value,
+    /// Each observer's accumulated state, in scene order.
+    pub observers: Vec<serde_json::Value>,
+}
+
+/// State of the steady-state guard.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunawayWatch {
+    /// Total energy and dissipated energy at the start of the window.
+    pub start: Option<(f64, f64)>,
+    /// Consecutive flagged windows.
+    pub flagged: u32,
+}
+
+/// What the caller wants besides the run itself.
+pub struct Hooks<'a> {
+    /// Called every so many steps.
+    pub progress: &'a mut dyn FnMut(Progress),
+    /// Write a checkpoint every this many steps (none when `None`).
+    pub checkpoint_every: Option<u64>,
+    /// Receives each checkpoint.
+    pub on_checkpoint: &'a mut dyn FnMut(&Checkpoint),
+}
+
+/// Where a run stands: fresh, or resumed from a checkpoint.
+#[derive(Clone, Debug, Default)]
+pub struct Resume {
+    steps_done: u64,
+    production_start: Option<f64>,
+    wall_seconds: f64,
+    runaway: RunawayWatch,
+}
+
+impl Prepared {
+    /// Load a checkpoint's state into this freshly prepared scene.
+    pub fn restore(&mut self, cp: Checkpoint) -> Result<Resume, String> {
+        self.sim.restore_state(cp.engine)?;
+        if cp.observers.len() != self.observers.len() {
+            return Err("the checkpoint's observers do not match the scene's".into());
         }
+        for (o, state) in self.observers.iter_mut().zip(cp.observers) {
+            o.restore(state)?;
+        }
+        Ok(Resume {
+            steps_done: cp.steps_done,
+            production_start: cp.production_start,
+            wall_seconds: cp.wall_seconds,
+            runaway: cp.runaway,
+        })
     }
-    let production_start = p.sim.world().time;
-    {
-        let sample = sample_of(p.sim.as_ref(), &start);
-        p.observers.iter_mut().for_each(|o| o.begin(&sample));
-    }
-    for k in 1..=p.plan.production_steps {
-        let due = |o: &dyn Observer| k % o.every() == 0;
-        let tally = p
+
+    /// The whole run's state, for `--checkpoint-every`.
+    pub fn checkpoint(&self, r: &Resume) -> Result<Checkpoint, String> {
+        let observers = self
             .observers
             .iter()
-            .any(|o| due(o.as_ref()) && o.needs_pairs());
+            .map(|o| {
+                o.save()
+                    .ok_or_else(|| format!("observer `{}` cannot be checkpointed", o.name()))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Checkpoint {
+            shearcell_version: env!("CARGO_PKG_VERSION").into(),
+            scene: serde_json::to_value(&self.scene).map_err(|e| e.to_string())?,
+            steps_done: r.steps_done,
+            production_start: r.production_start,
+            wall_seconds: r.wall_seconds,
+            runaway: r.runaway,
+            engine: self.sim.save_state(),
+            observers,
+        })
+    }
+}
+
+/// Run warm-up and production from the start.
+pub fn run(p: &mut Prepared, progress: &mut dyn FnMut(Progress)) -> RunOutcome {
+    let hooks = Hooks {
+        progress,
+        checkpoint_every: None,
+        on_checkpoint: &mut |_| {},
+    };
+    run_from(p, Resume::default(), hooks)
+}
+
+/// Run (or continue) warm-up and production, feeding due observers, checking
+/// the guards and writing checkpoints.
+pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcome {
+    let start = Instant::now();
+    let wall_before = at.wall_seconds;
+    let (warmup, production) = (p.plan.warmup_steps, p.plan.production_steps);
+    let total = warmup + production;
+    let limit = p.guards.max_overlap.map(|f| f * p.context.diameter);
+    let window = p.guards.runaway_window_steps;
+    let mut aborted = None;
+    while at.steps_done < total {
+        let g = at.steps_done;
+        if g == warmup {
+            at.production_start = Some(p.sim.world().time);
+            let sample = sample_of(p.sim.as_ref(), &start, wall_before);
+            p.observers.iter_mut().for_each(|o| o.begin(&sample));
+        }
+        // Production step k (1-based) samples observers with k % every == 0.
+        let k = (g + 1).checked_sub(warmup).filter(|&k| k > 0);
+        let due = |o: &dyn Observer| k.is_some_and(|k| k.is_multiple_of(o.every()));
+        let window_end = window.is_some_and(|w| (g + 1).is_multiple_of(w));
+        let tally = window_end
+            || p.observers
+                .iter()
+                .any(|o| due(o.as_ref()) && o.needs_pairs());
         p.sim.step(tally);
+        at.steps_done += 1;
         if p.observers.iter().any(|o| due(o.as_ref())) {
-            let sample = sample_of(p.sim.as_ref(), &start);
+            let sample = sample_of(p.sim.as_ref(), &start, wall_before);
             for o in p.observers.iter_mut().filter(|o| due(o.as_ref())) {
                 o.observe(&sample);
             }
         }
-        done += 1;
-        if done % PROGRESS_EVERY == 0 {
-            progress(Progress { done, total });
+        if let Some(a) = check_every_step(p.sim.as_ref(), limit) {
+            aborted = Some(a);
+            break;
+        }
+        if let Some(a) = window_end
+            .then(|| watch_runaway(p.sim.as_ref(), &mut at.runaway))
+            .flatten()
+        {
+            aborted = Some(a);
+            break;
+        }
+        if at.steps_done.is_multiple_of(GUARD_EVERY) {
+            if let Some(a) = check_finite(p.sim.as_ref()) {
+                aborted = Some(a);
+                break;
+            }
+            p.sim.remember_good();
+        }
+        if hooks
+            .checkpoint_every
+            .is_some_and(|every| at.steps_done.is_multiple_of(every) && at.steps_done < total)
+        {
+            at.wall_seconds = wall_before + start.elapsed().as_secs_f64();
+            if let Ok(cp) = p.checkpoint(&at) {
+                (hooks.on_checkpoint)(&cp);
+            }
+        }
+        if at.steps_done.is_multiple_of(PROGRESS_EVERY) {
+            (hooks.progress)(Progress {
+                done: at.steps_done,
+                total,
+            });
         }
     }
-    progress(Progress { done, total });
+    (hooks.progress)(Progress {
+        done: at.steps_done,
+        total,
+    });
     let world = p.sim.world();
     RunOutcome {
         steps: world.step,
         simulated_time: world.time,
-        production_time: world.time - production_start,
-        wall_seconds: start.elapsed().as_secs_f64(),
+        production_time: at.production_start.map_or(0.0, |t0| world.time - t0),
+        wall_seconds: wall_before + start.elapsed().as_secs_f64(),
+        last_good: aborted.as_ref().and_then(|_| p.sim.good_state()),
+        aborted,
     }
 }
 
-fn sample_of<'a>(sim: &'a dyn Simulation, start: &Instant) -> Sample<'a> {
+fn check_every_step(sim: &dyn Simulation, overlap_limit: Option<f64>) -> Option<Abort> {
+    let step = sim.world().step;
+    // A jump past the skin first: it is the cause of whatever else looks wrong.
+    let distance = sim.largest_step();
+    if distance > sim.skin() || distance.is_nan() {
+        let p = &sim.world().particles;
+        let dt = sim.dt();
+        let moved = |a: usize| (p.velocity[a] * dt).length();
+        let particle = (0..p.len())
+            .max_by(|&a, &b| moved(a).total_cmp(&moved(b)))
+            .unwrap_or(0);
+        return Some(Abort::Jump {
+            step,
+            particle,
+            distance,
+            skin: sim.skin(),
+        });
+    }
+    let (overlap, i, j) = sim.pairs().max_overlap;
+    match overlap_limit {
+        Some(limit) if overlap > limit => {
+            let d = 2.0 * sim.world().particles.radius[i as usize];
+            Some(Abort::Overlap {
+                step,
+                i,
+                j,
+                overlap: overlap / d,
+                limit: limit / d,
+            })
+        }
+        _ => None,
+    }
+}
+
+fn check_finite(sim: &dyn Simulation) -> Option<Abort> {
+    let p = &sim.world().particles;
+    let step = sim.world().step;
+    for (what, column) in [
+        ("position", &p.position),
+        ("velocity", &p.velocity),
+        ("force", &p.force),
+    ] {
+        if let Some(particle) = column.iter().position(|v| !v.is_finite()) {
+            return Some(Abort::NonFinite {
+                step,
+                particle,
+                what,
+            });
+        }
+    }
+    None
+}
+
+fn watch_runaway(sim: &dyn Simulation, watch: &mut RunawayWatch) -> Option<Abort> {
+    let w = sim.world();
+    let energy = w.peculiar_kinetic_energy() + sim.pairs().stored_energy;
+    let now = (energy, w.dissipated);
+    let (e0, d0) = watch.start.replace(now)?;
+    let (rise, lost) = (energy - e0, w.dissipated - d0);
+    if rise > 0.05 * e0 && lost < 0.1 * rise {
+        watch.flagged += 1;
+    } else {
+        watch.flagged = 0;
+    }
+    (watch.flagged >= RUNAWAY_WINDOWS).then(|| Abort::Runaway {
+        step: w.step,
+        rise_percent: 100.0 * rise / e0,
+        dissipated_percent: 100.0 * lost / rise,
+    })
+}
+
+fn sample_of<'a>(sim: &'a dyn Simulation, start: &Instant, wall_before: f64) -> Sample<'a> {
     let world = sim.world();
     Sample {
         step: world.step,
         time: world.time,
-        wall_seconds: start.elapsed().as_secs_f64(),
+        wall_seconds: wall_before + start.elapsed().as_secs_f64(),
         cell: &world.cell,
         particles: &world.particles,
         pairs: sim.pairs(),

@@ -99,6 +99,20 @@ impl Observer for EnergyObserver {
         ]);
     }
 
+    fn save(&self) -> Option<serde_json::Value> {
+        let saved = (&self.columns, self.last, self.largest_overlap);
+        serde_json::to_value(saved).ok()
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        let (columns, last, largest): (Columns, Option<(f64, f64, u64)>, f64) =
+            serde_json::from_value(state).map_err(|e| e.to_string())?;
+        self.columns.restore(columns)?;
+        self.last = last;
+        self.largest_overlap = largest;
+        Ok(())
+    }
+
     fn report(&self, r: &mut Report) {
         if self.columns.is_empty() {
             return;

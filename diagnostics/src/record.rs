@@ -4,7 +4,7 @@ use crate::blocking::{estimate, standard_error};
 use shearcell_core::observer::{Estimate, Report, TensorEstimate};
 
 /// Per-sample values of a fixed set of named columns.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Columns {
     names: Vec<String>,
     data: Vec<Vec<f64>>,
@@ -49,6 +49,15 @@ impl Columns {
     /// Mean and error of a column.
     pub fn estimate(&self, name: &str) -> Estimate {
         estimate(self.get(name))
+    }
+
+    /// Replace the samples with those of a checkpoint, if its columns match.
+    pub fn restore(&mut self, saved: Columns) -> Result<(), String> {
+        if saved.names != self.names {
+            return Err("the checkpoint's columns do not match this observer's".into());
+        }
+        *self = saved;
+        Ok(())
     }
 
     /// Copy every column into the report's time series.

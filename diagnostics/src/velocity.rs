@@ -71,6 +71,15 @@ impl Observer for VelocityObserver {
         self.columns.push(&[sq.x, sq.y, sq.z, sum.x, sum.y, sum.z]);
     }
 
+    fn save(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(&self.columns).ok()
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        self.columns
+            .restore(serde_json::from_value(state).map_err(|e| e.to_string())?)
+    }
+
     fn report(&self, r: &mut Report) {
         if self.columns.is_empty() {
             return;

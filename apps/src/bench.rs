@@ -1,0 +1,207 @@
+//! `shearcell bench`: particle-steps per second of the benchmark scene, with
+//! the time split by phase and the peak memory.
+//!
+//! The scene (issue 6 and `bench/lammps/`): frictionless spheres, sigma = 1,
+//! m = 1, on a simple cubic lattice at solids fraction nu, latching spring
+//! with binary contact time t_c = 0.005 and e = 0.8 (so
+//! `K1 = m* (pi (1 + e) / (2 t_c))^2`), dt = t_c / 50, shear rate 1. It is
+//! warmed up untimed, then timed with the default observers sampling every
+//! 100 steps.
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use shearcell_core::config::Scene;
+use shearcell_core::prepare::prepare;
+use shearcell_core::run::{Hooks, Resume, run_from};
+use std::time::Instant;
+
+/// Binary contact time of the benchmark scene.
+pub const CONTACT_TIME: f64 = 0.005;
+/// Restitution of the benchmark scene.
+pub const RESTITUTION: f64 = 0.8;
+/// Untimed steps before timing.
+pub const WARMUP_STEPS: u64 = 2000;
+/// Particle-steps timed per record (steps = this / N, at least 1000).
+pub const TIMED_PARTICLE_STEPS: f64 = 1.5e8;
+
+/// One measurement.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Record {
+    /// Particles.
+    pub n: usize,
+    /// Solids fraction.
+    pub nu: f64,
+    /// Threads.
+    pub threads: usize,
+    /// Timed steps.
+    pub steps: u64,
+    /// Particle-steps per wall-clock second over the timed steps.
+    pub particle_steps_per_second: f64,
+    /// Peak resident memory of the process, bytes.
+    pub peak_rss_bytes: u64,
+    /// Bytes held by particle columns, neighbour list and history.
+    pub engine_bytes: u64,
+    /// Seconds by phase.
+    pub seconds: Phases,
+}
+
+/// Seconds by phase of the timed steps.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct Phases {
+    /// Neighbour-list rebuilds.
+    pub neighbour: f64,
+    /// Pair loop.
+    pub forces: f64,
+    /// Kicks, drifts, wraps.
+    pub integration: f64,
+    /// Observers and run-loop bookkeeping.
+    pub observers: f64,
+}
+
+/// The benchmark scene as TOML.
+pub fn scene_toml(n: usize, nu: f64) -> String {
+    let m_star = 0.5;
+    let k1 = m_star * (std::f64::consts::PI * (1.0 + RESTITUTION) / (2.0 * CONTACT_TIME)).powi(2);
+    format!(
+        r#"name = "bench-{n}-{nu}"
+seed = 7
+[system]
+particles = {n}
+solids_fraction = {nu}
+[law]
+type = "latching_spring"
+k1 = {k1:e}
+e = {RESTITUTION}
+[initial]
+type = "lattice"
+kind = "sc"
+[run]
+steps_per_contact = 50
+warmup_time = 0.0
+production_time = 1.0
+sample_every = 100
+"#
+    )
+}
+
+/// Measure one (N, nu) on the current rayon pool.
+pub fn measure(n: usize, nu: f64, threads: usize) -> Result<Record> {
+    let scene = Scene::from_toml(&scene_toml(n, nu))?;
+    let mut p = prepare(scene)?;
+    for _ in 0..WARMUP_STEPS {
+        p.sim.step(false);
+    }
+    let steps = ((TIMED_PARTICLE_STEPS / n as f64) as u64).max(1000);
+    p.plan.warmup_steps = 0;
+    p.plan.production_steps = steps;
+    p.sim.set_profiling(true);
+    let start = Instant::now();
+    let hooks = Hooks {
+        progress: &mut |_| {},
+        checkpoint_every: None,
+        on_checkpoint: &mut |_| {},
+    };
+    let outcome = run_from(&mut p, Resume::default(), hooks);
+    let wall = start.elapsed().as_secs_f64();
+    if let Some(a) = outcome.aborted {
+        bail!("benchmark scene stopped: {a}");
+    }
+    let ph = p.sim.phase_seconds();
+    Ok(Record {
+        n,
+        nu,
+        threads,
+        steps,
+        particle_steps_per_second: steps as f64 * n as f64 / wall,
+        peak_rss_bytes: peak_rss_bytes().unwrap_or(0),
+        engine_bytes: p.sim.heap_bytes() as u64,
+        seconds: Phases {
+            neighbour: ph.neighbour,
+            forces: ph.forces,
+            integration: ph.integration,
+            observers: (wall - ph.neighbour - ph.forces - ph.integration).max(0.0),
+        },
+    })
+}
+
+/// Peak resident set size of this process (Linux `VmHWM`).
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Run every combination, each in a child process of its own so that its
+/// peak memory is its own.
+pub fn measure_all(sizes: &[usize], nus: &[f64], threads: &[usize]) -> Result<Vec<Record>> {
+    let exe = std::env::current_exe().context("finding the shearcell executable")?;
+    let mut records = Vec::new();
+    for &nu in nus {
+        for &n in sizes {
+            for &t in threads {
+                let tmp = std::env::temp_dir().join(format!(
+                    "shearcell-bench-{}-{n}-{nu}-{t}.json",
+                    std::process::id()
+                ));
+                let status = std::process::Command::new(&exe)
+                    .args(["bench", "--n", &n.to_string(), "--nu", &nu.to_string()])
+                    .args(["--threads", &t.to_string(), "--json"])
+                    .arg(&tmp)
+                    .status()
+                    .context("running a benchmark child")?;
+                if !status.success() {
+                    bail!("benchmark N = {n}, nu = {nu}, threads = {t} failed");
+                }
+                let text = std::fs::read_to_string(&tmp)?;
+                let _ = std::fs::remove_file(&tmp);
+                let mut file: BenchFile = serde_json::from_str(&text)?;
+                let r = file.records.pop().context("empty benchmark record")?;
+                eprintln!("{}", row(&r));
+                records.push(r);
+            }
+        }
+    }
+    Ok(records)
+}
+
+/// The JSON written by `--json`.
+#[derive(Serialize, Deserialize)]
+pub struct BenchFile {
+    /// One record per (N, nu, threads).
+    pub records: Vec<Record>,
+}
+
+/// Table header.
+pub fn header() -> String {
+    format!(
+        "{:>7} {:>5} {:>7} {:>8} {:>14} {:>9} {:>9} {:>9} {:>9} {:>11}",
+        "N",
+        "nu",
+        "threads",
+        "steps",
+        "part-steps/s",
+        "neigh s",
+        "forces s",
+        "integ s",
+        "obs s",
+        "RSS B/part"
+    )
+}
+
+/// One table row.
+pub fn row(r: &Record) -> String {
+    format!(
+        "{:>7} {:>5} {:>7} {:>8} {:>14.4e} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11.0}",
+        r.n,
+        r.nu,
+        r.threads,
+        r.steps,
+        r.particle_steps_per_second,
+        r.seconds.neighbour,
+        r.seconds.forces,
+        r.seconds.integration,
+        r.seconds.observers,
+        r.peak_rss_bytes as f64 / r.n as f64
+    )
+}

@@ -1,0 +1,94 @@
+//! Checkpoint and restart: a resumed run is bit-identical to an
+//! uninterrupted one. Determinism: 1 and 2 threads give the same bits.
+
+use serde_json::Value;
+use shearcell_app::runner::{execute_prepared, summarize};
+use shearcell_core::config::Scene;
+use shearcell_core::prepare::prepare;
+use shearcell_core::run::{Checkpoint, Hooks, Resume, run_from};
+use shearcell_tests::default_scene_with;
+
+fn scene(text: &str) -> Scene {
+    Scene::from_toml(text).unwrap()
+}
+
+/// Everything in a summary that does not depend on the wall clock.
+fn physics(summary: &Value) -> (Value, Value, Value) {
+    (
+        summary["quantities"].clone(),
+        summary["tensors"].clone(),
+        summary["steps"].clone(),
+    )
+}
+
+#[test]
+fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
+    let text = default_scene_with(&[("warmup_strain", "2.0"), ("production_strain", "6.0")]);
+    // Uninterrupted, taking a checkpoint mid-production on the way.
+    let mut p = prepare(scene(&text)).unwrap();
+    let total = p.plan.warmup_steps + p.plan.production_steps;
+    let every = total * 2 / 3;
+    let mut saved: Vec<Checkpoint> = Vec::new();
+    let outcome = run_from(
+        &mut p,
+        Resume::default(),
+        Hooks {
+            progress: &mut |_| {},
+            checkpoint_every: Some(every),
+            on_checkpoint: &mut |cp| saved.push(cp.clone()),
+        },
+    );
+    assert!(outcome.aborted.is_none());
+    let (whole, series_whole) = summarize(&p, &outcome);
+    assert_eq!(saved.len(), 1);
+    // The checkpoint goes through its JSON text, as on disk.
+    let cp: Checkpoint = serde_json::from_str(&serde_json::to_string(&saved[0]).unwrap()).unwrap();
+    assert_eq!(cp.steps_done, every);
+    let fresh: Scene = serde_json::from_value(cp.scene.clone()).unwrap();
+    let mut q = prepare(fresh).unwrap();
+    let at = q.restore(cp).unwrap();
+    let hooks = Hooks {
+        progress: &mut |_| {},
+        checkpoint_every: None,
+        on_checkpoint: &mut |_| {},
+    };
+    let resumed = execute_prepared(q, at, hooks);
+    assert!(resumed.aborted.is_none());
+    assert_eq!(physics(&resumed.summary), physics(&whole));
+    // The time series match too, but for the wall-clock column.
+    let strip = |csv: &str| -> Vec<String> {
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let wall = header.iter().position(|h| *h == "wall_seconds").unwrap();
+        csv.lines()
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|(k, _)| *k != wall)
+                    .map(|(_, v)| v)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect()
+    };
+    assert_eq!(strip(&resumed.timeseries), strip(&series_whole));
+}
+
+#[test]
+fn one_and_two_threads_give_the_same_bits() {
+    // Enough particles for several chunks of the pair loop and parallel integration.
+    let text = default_scene_with(&[
+        ("particles", "4500"),
+        ("warmup_strain", "0.05"),
+        ("production_strain", "0.2"),
+    ]);
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| shearcell_tests::run_scene(&text))
+    };
+    let (one, two) = (on(1), on(2));
+    assert_eq!(physics(&one), physics(&two));
+    assert!(one["quantities"]["p_yy_reduced"]["mean"].as_f64().unwrap() > 0.0);
+}
