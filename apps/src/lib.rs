@@ -5,6 +5,7 @@
 //! `summary.json` and `timeseries.csv` into `out/<scene-name>/`.
 
 pub mod bench;
+pub mod check;
 pub mod output;
 pub mod registry;
 pub mod runner;

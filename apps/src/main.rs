@@ -43,6 +43,11 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Checks of numerical stability.
+    Check {
+        #[command(subcommand)]
+        what: CheckWhat,
+    },
     /// Particle-steps per second of the benchmark scene (see bench/lammps/).
     Bench {
         /// Particle counts (cubes: 125, 1000, 8000, 64000).
@@ -57,6 +62,19 @@ enum Command {
         /// Write the records as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum CheckWhat {
+    /// Run the matrix of stiff and extreme scenes; print it and write stability.csv.
+    Stability {
+        /// Output folder (default out/stability/).
+        #[arg(long, default_value = "out/stability")]
+        out: PathBuf,
+        /// Also the error against time step (10 to 200 steps per contact).
+        #[arg(long)]
+        convergence: bool,
     },
 }
 
@@ -108,6 +126,9 @@ fn dispatch(command: Command) -> Result<()> {
             threads,
             json,
         } => bench(n, nu, threads, json),
+        Command::Check {
+            what: CheckWhat::Stability { out, convergence },
+        } => check_stability(&out, convergence),
     }
 }
 
@@ -185,6 +206,25 @@ fn run(
         done.summary["wall_seconds"].as_f64().unwrap_or(0.0),
         dir.display()
     );
+    Ok(())
+}
+
+fn check_stability(out: &std::path::Path, convergence: bool) -> Result<()> {
+    use shearcell_app::check;
+    let mut rows = Vec::new();
+    for (name, edits) in check::cases() {
+        let row = check::run_case(&name, &edits)?;
+        eprintln!("{:<36} {} {:.1} s", row.case, row.status, row.wall_seconds);
+        rows.push(row);
+    }
+    print!("{}", check::render(&rows));
+    shearcell_app::output::write_atomic(&out.join("stability.csv"), check::csv(&rows).as_bytes())?;
+    if convergence {
+        let table = check::convergence()?;
+        print!("\n{table}");
+        shearcell_app::output::write_atomic(&out.join("convergence.txt"), table.as_bytes())?;
+    }
+    println!("\nwritten to {}", out.display());
     Ok(())
 }
 

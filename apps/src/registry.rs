@@ -13,4 +13,4 @@ pub const LAWS: &[&str] = &["latching_spring", "variable_e"];
 /// Initial states built in, as written after `[initial] type =`.
 pub const INITIAL_STATES: &[&str] = &["lattice", "random"];
 /// Observers built in, as written after `[[observers]] type =`.
-pub const OBSERVERS: &[&str] = &["energy", "stress", "velocity"];
+pub const OBSERVERS: &[&str] = &["energy", "energy_balance", "stress", "velocity"];

@@ -131,6 +131,7 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> (Value, String) {
     for (k, v) in &rep.extra {
         summary[k] = v.clone();
     }
+    summary["rigid_limit"] = rigid_limit(p, &summary);
     if let Some(e) = p
         .scene
         .law
@@ -150,6 +151,44 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> (Value, String) {
         });
     }
     (summary, timeseries_csv(&rep))
+}
+
+/// Largest `shear_rate * t_c` for which results stand for rigid spheres.
+pub const RIGID_SHEAR_TIMES_CONTACT: f64 = 0.01;
+/// Largest overlap (diameters) for which results stand for rigid spheres.
+pub const RIGID_OVERLAP: f64 = 0.01;
+
+/// How far a run is from the rigid limit, with a warning for each measure
+/// past its bound (also logged).
+fn rigid_limit(p: &Prepared, summary: &Value) -> Value {
+    let t_c = p.sim.contact_time();
+    let gdot_tc = t_c.map(|t| t * p.scene.system.shear_rate);
+    let overlap = summary["largest_overlap_over_diameter"].as_f64();
+    let contact_fraction = t_c
+        .zip(summary["quantities"]["collision_rate"]["mean"].as_f64())
+        .map(|(t, r)| t * r);
+    let mut warnings = Vec::new();
+    if let Some(x) = gdot_tc.filter(|&x| x > RIGID_SHEAR_TIMES_CONTACT) {
+        warnings.push(format!(
+            "shear_rate * t_c = {x:.3} > {RIGID_SHEAR_TIMES_CONTACT}: contacts last long next to the shear time; \
+             raise law.k1 (or lower the shear rate) for rigid-sphere results"
+        ));
+    }
+    if let Some(x) = overlap.filter(|&x| x > RIGID_OVERLAP) {
+        warnings.push(format!(
+            "largest overlap {x:.3} diameters > {RIGID_OVERLAP}: the spheres are soft here; raise law.k1 for rigid-sphere results"
+        ));
+    }
+    for w in &warnings {
+        tracing::warn!("{w}");
+    }
+    json!({
+        "shear_rate_times_contact_time": gdot_tc,
+        "largest_overlap_over_diameter": overlap,
+        "time_fraction_in_contact": contact_fraction,
+        "rigid": warnings.is_empty(),
+        "warnings": warnings,
+    })
 }
 
 /// Default output folder for a scene: `out/<name>/`.

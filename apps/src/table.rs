@@ -67,6 +67,11 @@ pub fn render(summary: &Value) -> String {
         }
         let _ = writeln!(out, "{line}");
     }
+    if let Some(warnings) = summary["rigid_limit"]["warnings"].as_array() {
+        for w in warnings.iter().filter_map(Value::as_str) {
+            let _ = writeln!(out, "warning: {w}");
+        }
+    }
     if let Some(rows) = summary["error_vs_time"].as_array() {
         let _ = writeln!(out, "\nerror against run time (production):");
         let _ = writeln!(

@@ -14,6 +14,7 @@
 //! `P = (1/V) [sum m c c + sum_{pairs} r_ij F_ij]`.
 
 pub mod cell;
+pub mod collision;
 pub mod config;
 pub mod engine;
 pub mod error;

@@ -15,7 +15,7 @@
 
 use crate::blocking::derived;
 use crate::record::Columns;
-use crate::stress::kinetic_tensor;
+use crate::stress::shear_stress_and_kinetic_energy;
 use serde::{Deserialize, Serialize};
 use shearcell_core::observer::{Observer, ObserverContext, ObserverSpec, Report, Sample};
 
@@ -76,10 +76,7 @@ impl Observer for EnergyObserver {
     fn observe(&mut self, s: &Sample<'_>) {
         let v = self.ctx.volume;
         let n = self.ctx.particles as f64;
-        let k = kinetic_tensor(s);
-        let ke = 0.5 * (k.x_axis.x + k.y_axis.y + k.z_axis.z);
-        // Row x, column y of the stress tensor: column y's x element.
-        let p_xy = (k.y_axis.x + s.pairs.virial.y_axis.x) / v;
+        let (p_xy, ke) = shear_stress_and_kinetic_energy(s, v);
         self.largest_overlap = self.largest_overlap.max(s.pairs.max_overlap.0);
         let (t0, d0, c0) = self
             .last

@@ -7,12 +7,14 @@
 //! |---|---|---|
 //! | `stress` | [`stress`] | `stress`, `stress_kinetic`, `stress_collisional` tensors; `p_ij_reduced`, `pressure_reduced`, `n1_over_p`, `n2_over_p`, `friction_ratio`; `error_vs_time` |
 //! | `velocity` | [`velocity`] | `velocity_sq_{x,y,z}`, `rms_velocity`, `velocity_ratio`, `temperature_reduced` |
+//! | `energy_balance` | [`balance`] | `energy_balance_residual` (shear work against dissipation plus energy change, every step), `shear_work`, `energy_dissipated`, `energy_change` |
 //! | `energy` | [`energy`] | `kinetic_energy_density`, `potential_energy_density`, `total_energy_per_particle`, `collision_rate`, `shear_work_rate`, `dissipation_rate`, `energy_budget_closure` |
 
 //!
 //! [`theory`] gives the kinetic-theory predictions (Lun et al. 1984) they are
 //! compared with.
 
+pub mod balance;
 pub mod blocking;
 pub mod energy;
 pub mod record;

@@ -56,6 +56,15 @@ pub fn kinetic_tensor(s: &Sample<'_>) -> DMat3 {
     k
 }
 
+/// The shear component `p_xy` of the whole stress tensor of a sample, and its
+/// peculiar kinetic energy `sum (1/2) m c^2`.
+pub fn shear_stress_and_kinetic_energy(s: &Sample<'_>, volume: f64) -> (f64, f64) {
+    let k = kinetic_tensor(s);
+    // Row x, column y: column y's x element.
+    let p_xy = (k.y_axis.x + s.pairs.virial.y_axis.x) / volume;
+    (p_xy, 0.5 * (k.x_axis.x + k.y_axis.y + k.z_axis.z))
+}
+
 fn row_major(m: DMat3) -> [f64; 9] {
     // glam is column-major: element (row a, column b) is col(b)[a].
     let mut out = [0.0; 9];

@@ -93,9 +93,9 @@ fn reduced_stresses_are_near_lun_et_al_at_e_08_nu_03() {
 #[test]
 fn reduced_stresses_scale_as_the_square_of_the_shear_rate() {
     // Bagnold scaling holds in the rigid limit, where contacts are short next
-    // to the time between them. With the default K1 = 4e5 a contact at
-    // gdot = 5 lasts a tenth of the mean free time and p_yy* falls by about 5 %;
-    // ten times stiffer, both shear rates are rigid enough.
+    // to the time between them. With K1 = 4e5 a contact at gdot = 5 lasts a
+    // tenth of the mean free time and p_yy* falls by about 5 %; with
+    // K1 = 4e6 both shear rates are rigid enough.
     let at = |gdot: &str| {
         run_scene(&default_scene_with(&[
             ("shear_rate", gdot),
