@@ -82,10 +82,10 @@ proptest! {
             text.truncate(text.len() / 2);
         }
         // A random placement of huge N could take long: keep sizes small.
-        if let Ok(scene) = Scene::from_toml(&text) {
-            if scene.system.particles <= 2000 {
-                let _ = prepare(scene);
-            }
+        if let Ok(scene) = Scene::from_toml(&text)
+            && scene.system.particles <= 2000
+        {
+            let _ = prepare(scene);
         }
     }
 }
