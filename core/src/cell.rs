@@ -64,8 +64,8 @@ impl LeesEdwardsCell {
             d.x += self.offset;
             row = -1.0;
         }
-        d.x -= l.x * (d.x / l.x).round();
-        d.z -= l.z * (d.z / l.z).round();
+        d.x = nearest(d.x, l.x);
+        d.z = nearest(d.z, l.z);
         (d, row)
     }
 
@@ -93,6 +93,26 @@ impl LeesEdwardsCell {
     pub fn peculiar(&self, r: DVec3, v: DVec3) -> DVec3 {
         DVec3::new(v.x - self.shear_rate * r.y, v.y, v.z)
     }
+}
+
+/// The image of `d` nearest zero, for `|d| < 2 l` (what separations of two
+/// points in the cell, shifted by at most one offset, can be). Branches, not
+/// `round`, which is a library call on baseline x86-64.
+#[inline(always)]
+fn nearest(mut d: f64, l: f64) -> f64 {
+    let half = 0.5 * l;
+    if d > half {
+        d -= l;
+        if d > half {
+            d -= l;
+        }
+    } else if d < -half {
+        d += l;
+        if d < -half {
+            d += l;
+        }
+    }
+    d
 }
 
 /// `x mod l` in `[0, l)`, robust to the rounding that can make `rem_euclid` return `l`.
@@ -149,6 +169,19 @@ mod tests {
         assert_eq!(row, 1.0);
         let image = rj + DVec3::new(c.offset, c.length.y, 0.0);
         assert!((d - (ri - image)).length() < 1e-12, "{d}");
+    }
+
+    #[test]
+    fn nearest_image_matches_rounding() {
+        for k in -400..=400 {
+            let d = k as f64 * 0.0249;
+            let l = 5.0;
+            let expect = d - l * (d / l).round();
+            assert!(
+                (nearest(d, l) - expect).abs() < 1e-12 || (nearest(d, l).abs() - 2.5).abs() < 1e-12,
+                "{d}"
+            );
+        }
     }
 
     #[test]
