@@ -10,6 +10,9 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+/// Reorder particles in memory by position every this many list builds.
+const SORT_EVERY: u64 = 20;
+
 /// Fewest particles for which the per-particle loops run in parallel.
 const PARALLEL_MIN: usize = 4 * CHUNK;
 
@@ -180,6 +183,19 @@ impl<L: ContactLaw> Engine<L> {
         &self.history
     }
 
+    /// Reorder the particles by grid bin (ids stay with the spheres).
+    fn sort_in_space(&mut self) {
+        let order = self
+            .list
+            .spatial_order(&self.world.cell, &self.world.particles.position);
+        let mut new_of = vec![0u32; order.len()];
+        for (k, &o) in order.iter().enumerate() {
+            new_of[o as usize] = k as u32;
+        }
+        self.list.renumber(&new_of, &mut self.history);
+        self.world.particles.permute(&order);
+    }
+
     fn state(&self) -> EngineState<L::History> {
         EngineState {
             world: self.world.clone(),
@@ -280,6 +296,9 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         self.drift();
         clock.lap(&mut phases.integration);
         if self.list.is_stale(self.world.cell.shear_rate) {
+            if self.list.builds.is_multiple_of(SORT_EVERY) {
+                self.sort_in_space();
+            }
             self.list.rebuild(
                 &self.world.cell,
                 &self.world.particles.position,

@@ -90,6 +90,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
         force,
         mass,
         radius,
+        ..
     } = particles;
     let n = position.len();
     let chunks = n.div_ceil(CHUNK);

@@ -161,6 +161,49 @@ impl VerletList {
         }
     }
 
+    /// Follow a reordering of the particles (`new_of[old]` is the new index):
+    /// the list keeps only pairs with a non-default history, renumbered, so
+    /// the next [`rebuild`](Self::rebuild) carries those histories over. The
+    /// displacements are permuted too.
+    pub fn renumber<H: Copy + Default + PartialEq>(
+        &mut self,
+        new_of: &[u32],
+        history: &mut Vec<H>,
+    ) {
+        let mut kept: Vec<(u32, u32, H)> = Vec::new();
+        for i in 0..self.start.len().saturating_sub(1) {
+            for k in self.start[i] as usize..self.start[i + 1] as usize {
+                if history[k] != H::default() {
+                    let (a, b) = (new_of[i], new_of[self.partner[k] as usize]);
+                    kept.push((a.min(b), a.max(b), history[k]));
+                }
+            }
+        }
+        kept.sort_unstable_by_key(|&(a, b, _)| (a, b));
+        let n = new_of.len();
+        self.start = vec![0; n + 1];
+        for &(a, _, _) in &kept {
+            self.start[a as usize + 1] += 1;
+        }
+        for i in 0..n {
+            self.start[i + 1] += self.start[i];
+        }
+        self.partner = kept.iter().map(|&(_, b, _)| b).collect();
+        *history = kept.iter().map(|&(_, _, h)| h).collect();
+        let mut moved = vec![DVec3::ZERO; n];
+        for (old, d) in self.displacement.iter().enumerate() {
+            moved[new_of[old] as usize] = *d;
+        }
+        self.displacement = moved;
+    }
+
+    /// An order of the particles by grid bin, so that neighbours in space are
+    /// near in memory.
+    pub fn spatial_order(&self, cell: &LeesEdwardsCell, position: &[DVec3]) -> Vec<u32> {
+        let grid = Grid::new(cell, self.list_range(), position);
+        grid.bin_members
+    }
+
     /// Bytes held by the list (capacity), for memory reports.
     pub fn heap_bytes(&self) -> usize {
         (self.start.capacity() + self.partner.capacity()) * 4
@@ -349,6 +392,32 @@ mod tests {
         // It comes back: the pair starts with fresh history.
         list.rebuild(&cell, &pos, &mut hist);
         assert_eq!(hist, vec![10, 0, 0]);
+    }
+
+    #[test]
+    fn history_follows_a_renumbering() {
+        let cell = LeesEdwardsCell::new(DVec3::splat(6.0), 1.0);
+        let pos = vec![
+            DVec3::new(1.0, 1.0, 1.0),
+            DVec3::new(1.9, 1.0, 1.0),
+            DVec3::new(1.5, 1.7, 1.0),
+        ];
+        let mut list = VerletList::new(1.0, 0.0);
+        let mut hist: Vec<u32> = Vec::new();
+        list.rebuild(&cell, &pos, &mut hist);
+        hist.copy_from_slice(&[10, 0, 30]); // pairs (0,1), (0,2), (1,2)
+        // New order: old 2, old 0, old 1.
+        let order = [2u32, 0, 1];
+        let mut new_of = [0u32; 3];
+        for (k, &o) in order.iter().enumerate() {
+            new_of[o as usize] = k as u32;
+        }
+        list.renumber(&new_of, &mut hist);
+        let moved: Vec<DVec3> = order.iter().map(|&o| pos[o as usize]).collect();
+        list.rebuild(&cell, &moved, &mut hist);
+        // Old (0,1) is new (1,2); old (1,2) is new (0,2); old (0,2) is new (0,1).
+        assert_eq!(listed(&list, 3), vec![(0, 1), (0, 2), (1, 2)]);
+        assert_eq!(hist, vec![0, 30, 10]);
     }
 
     #[test]

@@ -16,6 +16,9 @@ pub struct Particles {
     pub mass: Vec<f64>,
     /// Radii.
     pub radius: Vec<f64>,
+    /// Stable identity of each sphere (its index in the initial state); the
+    /// engine reorders particles in memory for locality, ids stay.
+    pub id: Vec<u32>,
 }
 
 impl Particles {
@@ -27,6 +30,7 @@ impl Particles {
             force: vec![DVec3::ZERO; n],
             mass: vec![mass; n],
             radius: vec![0.5 * diameter; n],
+            id: (0..n as u32).collect(),
         }
     }
 
@@ -54,5 +58,19 @@ impl Particles {
         let v3 = std::mem::size_of::<DVec3>();
         (self.position.capacity() + self.velocity.capacity() + self.force.capacity()) * v3
             + (self.mass.capacity() + self.radius.capacity()) * std::mem::size_of::<f64>()
+            + self.id.capacity() * std::mem::size_of::<u32>()
+    }
+
+    /// Reorder: particle `k` afterwards is particle `order[k]` before.
+    pub fn permute(&mut self, order: &[u32]) {
+        fn gather<T: Copy>(column: &mut Vec<T>, order: &[u32]) {
+            *column = order.iter().map(|&o| column[o as usize]).collect();
+        }
+        gather(&mut self.position, order);
+        gather(&mut self.velocity, order);
+        gather(&mut self.force, order);
+        gather(&mut self.mass, order);
+        gather(&mut self.radius, order);
+        gather(&mut self.id, order);
     }
 }

@@ -28,3 +28,21 @@ fn total_momentum_is_conserved_without_shear() {
     let after = world.particles.momentum();
     assert!((after - before).length() < 1e-10, "{before} -> {after}");
 }
+
+#[test]
+fn particles_are_reordered_in_memory_but_keep_their_ids() {
+    let text = default_scene_with(&[("warmup_strain", "0.0"), ("production_strain", "5.0")]);
+    let mut p = prepare(Scene::from_toml(&text).unwrap()).unwrap();
+    let before = p.sim.world().particles.clone();
+    run(&mut p, &mut |_| {});
+    let after = &p.sim.world().particles;
+    assert!(
+        p.sim.list_builds() > 40,
+        "only {} list builds",
+        p.sim.list_builds()
+    );
+    assert_ne!(after.id, before.id, "the engine never sorted the particles");
+    let mut ids = after.id.clone();
+    ids.sort_unstable();
+    assert_eq!(ids, before.id, "ids are a permutation of the original ones");
+}
