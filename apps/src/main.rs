@@ -43,6 +43,15 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Check the engine against a published case and show how its error
+    /// falls with run time and time step.
+    Validate {
+        #[command(flatten)]
+        args: shearcell_app::validate::ValidateArgs,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Checks of numerical stability.
     Check {
         #[command(subcommand)]
@@ -129,6 +138,17 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Check {
             what: CheckWhat::Stability { out, convergence },
         } => check_stability(&out, convergence),
+        Command::Validate { args, quiet } => {
+            let bar = progress_bar(quiet);
+            let report =
+                shearcell_app::validate::command(&args, &mut |p: shearcell_core::run::Progress| {
+                    bar.set_length(p.total);
+                    bar.set_position(p.done);
+                });
+            bar.finish_and_clear();
+            print!("{}", report?);
+            Ok(())
+        }
     }
 }
 
@@ -159,14 +179,18 @@ fn run(
         None => {
             let scene = runner::load_scene(scene.as_deref())?;
             let dir = out.unwrap_or_else(|| runner::default_out_dir(&scene));
-            (
-                shearcell_core::prepare::prepare(scene)?,
-                Default::default(),
-                dir,
-            )
+            let prepared = shearcell_core::prepare::prepare_in(scene, Some(&dir))?;
+            (prepared, Default::default(), dir)
         }
     };
-    let bar = progress_bar(quiet);
+    if checkpoint_every.is_some() {
+        // Refuse now, not silently later, a scene whose observers cannot be checkpointed.
+        prepared
+            .checkpoint(&at)
+            .map_err(|e| anyhow::anyhow!("--checkpoint-every: {e}"))?;
+    }
+    // A thermo log on stdout takes the place of the progress bar.
+    let bar = progress_bar(quiet || prepared.scene.observers.iter().any(|o| o.prints()));
     let checkpoint_path = dir.join(runner::CHECKPOINT_FILE);
     let mut write_error = None;
     let mut on_checkpoint = |cp: &shearcell_core::run::Checkpoint| {
@@ -187,7 +211,10 @@ fn run(
     if let Some(e) = write_error {
         return Err(e.context("writing a checkpoint"));
     }
-    runner::write_outputs(&dir, &done.summary, &done.timeseries)?;
+    done.write(&dir)?;
+    if let Some(why) = &done.observer_failure {
+        anyhow::bail!("{why}");
+    }
     print!("{}", table::render(&done.summary));
     if let Some(abort) = done.aborted {
         if let Some(state) = &done.last_good {

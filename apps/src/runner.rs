@@ -1,15 +1,16 @@
 //! Run one scene: prepare, step with progress, gather the summary, write files.
 
 use crate::output::{timeseries_csv, write_atomic};
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use shearcell_core::config::Scene;
 use shearcell_core::observer::Estimate;
-use shearcell_core::prepare::{Prepared, prepare};
+use shearcell_core::prepare::{Prepared, prepare_in};
 use shearcell_core::run::{
     Abort, Checkpoint, Hooks, Progress, Resume, RunOutcome, report, run_from,
 };
 use shearcell_diagnostics::theory::{RadialDistribution, lun_simple_shear};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The scene `shearcell run` uses when given none.
@@ -39,37 +40,73 @@ impl<F: FnMut(Progress)> ProgressSink for F {
     }
 }
 
-/// Prepare and run a scene; returns the summary (as written to `summary.json`)
-/// and the run's time series as CSV. A run stopped by a guard is an error.
+/// Prepare and run a scene that keeps no files; returns the summary (as
+/// written to `summary.json`) and the run's time series as CSV. A run
+/// stopped by a guard is an error.
 pub fn execute(scene: Scene, progress: &mut dyn ProgressSink) -> Result<(Value, String)> {
-    let prepared = prepare(scene)?;
-    let mut no_checkpoints = |_: &Checkpoint| {};
+    let out = execute_in(scene, None, progress)?;
+    Ok((out.summary, out.timeseries))
+}
+
+/// Prepare and run a scene whose observers may stream files into `dir` (the
+/// output folder). A run stopped by a guard, or an observer that failed, is
+/// an error.
+pub fn execute_in(
+    scene: Scene,
+    dir: Option<&Path>,
+    progress: &mut dyn ProgressSink,
+) -> Result<RunOutput> {
+    let prepared = prepare_in(scene, dir)?;
     let hooks = Hooks {
         progress: &mut |p| progress.update(p),
         checkpoint_every: None,
-        on_checkpoint: &mut no_checkpoints,
+        on_checkpoint: &mut |_| {},
     };
-    let done = execute_prepared(prepared, Resume::default(), hooks);
-    match done.aborted {
-        Some(a) => Err(a.into()),
-        None => Ok((done.summary, done.timeseries)),
+    let out = execute_prepared(prepared, Resume::default(), hooks);
+    if let Some(a) = out.aborted {
+        return Err(a.into());
     }
+    if let Some(why) = out.observer_failure {
+        bail!(why);
+    }
+    Ok(out)
 }
 
-/// A finished (or stopped) run.
-pub struct Finished {
+/// What a run leaves for its output folder.
+#[derive(Clone, Debug)]
+pub struct RunOutput {
     /// `summary.json` (with `"complete": false` and the reason when stopped early).
     pub summary: Value,
     /// `timeseries.csv`.
     pub timeseries: String,
+    /// The observers' own small files ([`Report::files`](shearcell_core::observer::Report::files)), by file name.
+    pub files: BTreeMap<String, String>,
     /// Why the run stopped early.
     pub aborted: Option<Abort>,
     /// The last good state when it stopped early.
     pub last_good: Option<Value>,
+    /// An observer's failure (e.g. a file it could not write).
+    pub observer_failure: Option<String>,
+}
+
+impl RunOutput {
+    /// Write `summary.json`, `timeseries.csv` and the observers' files into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        write_outputs(dir, &self.summary, &self.timeseries)?;
+        for (name, contents) in &self.files {
+            if Path::new(name).file_name() != Some(name.as_ref())
+                || ["summary.json", "timeseries.csv"].contains(&name.as_str())
+            {
+                bail!("an observer asked to write {name:?}: not a free plain file name");
+            }
+            write_atomic(&dir.join(name), contents.as_bytes())?;
+        }
+        Ok(())
+    }
 }
 
 /// Run a prepared scene (fresh or restored from a checkpoint).
-pub fn execute_prepared(mut prepared: Prepared, resume: Resume, hooks: Hooks<'_>) -> Finished {
+pub fn execute_prepared(mut prepared: Prepared, resume: Resume, hooks: Hooks<'_>) -> RunOutput {
     tracing::info!(
         law = prepared.sim.law_name(),
         dt = prepared.sim.dt(),
@@ -78,21 +115,17 @@ pub fn execute_prepared(mut prepared: Prepared, resume: Resume, hooks: Hooks<'_>
         "prepared"
     );
     let outcome = run_from(&mut prepared, resume, hooks);
-    let (mut summary, timeseries) = summarize(&prepared, &outcome);
-    if let Some(a) = &outcome.aborted {
-        summary["complete"] = json!(false);
-        summary["stopped"] = json!(a.to_string());
+    let mut out = summarize(&prepared, &outcome);
+    if let Some(a) = &out.aborted {
+        out.summary["complete"] = json!(false);
+        out.summary["stopped"] = json!(a.to_string());
     }
-    Finished {
-        summary,
-        timeseries,
-        aborted: outcome.aborted,
-        last_good: outcome.last_good,
-    }
+    out.observer_failure = prepared.observers.iter().find_map(|o| o.failure());
+    out
 }
 
-/// The summary of a finished run.
-pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> (Value, String) {
+/// Everything a finished (or stopped) run leaves for its output folder.
+pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
     let mut rep = report(p);
     let nu = p.scene.system.solids_fraction;
     rep.quantities.insert(
@@ -148,9 +181,17 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> (Value, String) {
             "friction_ratio": t.friction_ratio,
             "velocity_ratio": t.velocity_ratio,
             "temperature_reduced": t.temperature_reduced,
+            "g0": t.g0,
         });
     }
-    (summary, timeseries_csv(&rep))
+    RunOutput {
+        timeseries: timeseries_csv(&rep),
+        files: std::mem::take(&mut rep.files),
+        summary,
+        aborted: outcome.aborted.clone(),
+        last_good: outcome.last_good.clone(),
+        observer_failure: None,
+    }
 }
 
 /// Largest `shear_rate * t_c` for which results stand for rigid spheres.
@@ -220,7 +261,7 @@ pub fn load_checkpoint(dir: &Path) -> Result<(Prepared, Resume)> {
         serde_json::from_str(&text).with_context(|| format!("in {}", path.display()))?;
     let scene: Scene = serde_json::from_value(cp.scene.clone())
         .with_context(|| format!("the scene in {}", path.display()))?;
-    let mut prepared = prepare(scene)?;
+    let mut prepared = prepare_in(scene, Some(dir))?;
     let at = prepared
         .restore(cp)
         .map_err(|e| anyhow::anyhow!("{e}"))

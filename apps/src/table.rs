@@ -34,6 +34,7 @@ const ROWS: &[(&str, &str, &str)] = &[
     ("shear work rate / V", "shear_work_rate", ""),
     ("dissipation rate / V", "dissipation_rate", ""),
     ("energy budget closure", "energy_budget_closure", ""),
+    ("g0 at contact", "g0_contact", "g0"),
     ("solids fraction", "solids_fraction", ""),
 ];
 

@@ -10,6 +10,7 @@ use crate::particles::Particles;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Debug;
+use std::path::PathBuf;
 
 /// The state after a step, as observers see it.
 pub struct Sample<'a> {
@@ -61,6 +62,12 @@ pub struct Report {
     pub series: BTreeMap<String, Vec<f64>>,
     /// Anything else, keyed by name at the top level of `summary.json`.
     pub extra: BTreeMap<String, serde_json::Value>,
+    /// Small files of the observer's own (e.g. `g_of_r.csv`), by plain file
+    /// name, with their contents; the command line writes them into the run's
+    /// output folder beside `summary.json`. (Large files are streamed by the
+    /// observer itself into [`ObserverContext::output_dir`].)
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub files: BTreeMap<String, String>,
 }
 
 /// A diagnostic that receives step events.
@@ -80,6 +87,13 @@ pub trait Observer: Send {
     fn observe(&mut self, sample: &Sample<'_>);
     /// Add results to the report at the end of the run (or when it stops early).
     fn report(&self, report: &mut Report);
+    /// Why the observer cannot do its job, if it cannot (an invalid parameter,
+    /// a file it could not create or write). [`prepare`](crate::prepare) checks
+    /// it once the observers are built, so such a scene fails before it runs;
+    /// the command line checks it again after the run.
+    fn failure(&self) -> Option<String> {
+        None
+    }
     /// The accumulated state, for checkpoints; `None` when this observer
     /// cannot be checkpointed (a run with it cannot be resumed).
     fn save(&self) -> Option<serde_json::Value> {
@@ -113,6 +127,9 @@ pub struct ObserverContext {
     pub dt: f64,
     /// The run's default sampling interval, in steps.
     pub sample_every: u64,
+    /// The run's output folder, for observers that stream files of their own
+    /// (trajectories); `None` when the caller keeps no files.
+    pub output_dir: Option<PathBuf>,
 }
 
 /// An observer as named in a scene file (`[[observers]] type = "..."`).
@@ -120,4 +137,9 @@ pub struct ObserverContext {
 pub trait ObserverSpec: Debug + Send + Sync {
     /// Build the observer for a scene.
     fn build(&self, ctx: &ObserverContext) -> Box<dyn Observer>;
+    /// Whether the observer prints on stdout during the run (a thermo log);
+    /// the command line then draws no progress bar, which would garble it.
+    fn prints(&self) -> bool {
+        false
+    }
 }

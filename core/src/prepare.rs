@@ -11,6 +11,7 @@ use crate::observer::{Observer, ObserverContext, ObserverSpec};
 use crate::particles::Particles;
 use glam::DVec3;
 use rand::SeedableRng;
+use std::path::Path;
 
 /// Largest overlap allowed by default for contact laws, in diameters.
 pub const DEFAULT_MAX_OVERLAP: f64 = 0.1;
@@ -52,8 +53,16 @@ pub struct Prepared {
     pub guards: Guards,
 }
 
-/// Build the world, the law's engine and the observers for a scene.
+/// Build the world, the law's engine and the observers for a scene that
+/// keeps no files (observers that write files refuse it).
 pub fn prepare(scene: Scene) -> Result<Prepared, ConfigError> {
+    prepare_in(scene, None)
+}
+
+/// As [`prepare`], with the run's output folder handed to the observers
+/// ([`ObserverContext::output_dir`]). Fails if an observer reports a
+/// [`failure`](Observer::failure) once built.
+pub fn prepare_in(scene: Scene, output_dir: Option<&Path>) -> Result<Prepared, ConfigError> {
     let sys = &scene.system;
     let mass = sys.validate()?;
     let edge = sys.cell_edge();
@@ -121,6 +130,7 @@ pub fn prepare(scene: Scene) -> Result<Prepared, ConfigError> {
         shear_rate: sys.shear_rate,
         dt,
         sample_every: run.sample_every,
+        output_dir: output_dir.map(Path::to_path_buf),
     };
     let max_overlap = match run.max_overlap {
         Some(f) => Some(crate::error::positive("run.max_overlap", f)?),
@@ -132,7 +142,7 @@ pub fn prepare(scene: Scene) -> Result<Prepared, ConfigError> {
         max_overlap,
         runaway_window_steps,
     };
-    let observers = if scene.observers.is_empty() {
+    let observers: Vec<Box<dyn Observer>> = if scene.observers.is_empty() {
         default_observers()?
             .iter()
             .map(|o| o.build(&context))
@@ -140,6 +150,9 @@ pub fn prepare(scene: Scene) -> Result<Prepared, ConfigError> {
     } else {
         scene.observers.iter().map(|o| o.build(&context)).collect()
     };
+    if let Some(why) = observers.iter().find_map(|o| o.failure()) {
+        return Err(ConfigError::Unrunnable(why));
+    }
     Ok(Prepared {
         scene,
         sim,

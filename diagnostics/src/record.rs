@@ -51,6 +51,18 @@ impl Columns {
         estimate(self.get(name))
     }
 
+    /// The columns as CSV: a header line of the names, then one line per sample.
+    pub fn to_csv(&self) -> String {
+        let mut out = self.names.join(",");
+        out.push('\n');
+        for k in 0..self.len() {
+            let row: Vec<String> = self.data.iter().map(|c| c[k].to_string()).collect();
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
+        out
+    }
+
     /// Replace the samples with those of a checkpoint, if its columns match.
     pub fn restore(&mut self, saved: Columns) -> Result<(), String> {
         if saved.names != self.names {

@@ -4,6 +4,7 @@
 //! |---|---|---|
 //! | `latching_spring` | [`latching_spring`] with `K2 = K1/e^2` | `k1`, `e` |
 //! | `variable_e` | [`latching_spring`] with `K2 = K1 + S F_max` | `k1`, `s` |
+//! | `power_law` | [`power_law`]: `phi = eps (sigma/r)^n`, truncated at `cutoff` | `n`, `eps`, `sigma`, `cutoff` |
 //!
 //! To add a law: implement [`shearcell_core::law::ContactLaw`], add a spec
 //! struct implementing [`shearcell_core::law_spec::LawSpec`] with
@@ -11,3 +12,4 @@
 //! registry test (`tests/tests/registry.rs`).
 
 pub mod latching_spring;
+pub mod power_law;

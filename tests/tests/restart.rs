@@ -39,7 +39,8 @@ fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
         },
     );
     assert!(outcome.aborted.is_none());
-    let (whole, series_whole) = summarize(&p, &outcome);
+    let whole_run = summarize(&p, &outcome);
+    let (whole, series_whole) = (whole_run.summary, whole_run.timeseries);
     assert_eq!(saved.len(), 1);
     // The checkpoint goes through its JSON text, as on disk.
     let cp: Checkpoint = serde_json::from_str(&serde_json::to_string(&saved[0]).unwrap()).unwrap();

@@ -35,20 +35,24 @@ fn shear_work_equals_dissipation() {
 
 #[test]
 fn stress_tensor_is_symmetric_and_has_no_vorticity_plane_shear() {
+    // Five checks of zero-mean quantities: at a family-wise false-alarm rate
+    // of 0.3 % (three sigma for one check), each may be off by 3.46 sigma
+    // (Bonferroni).
+    const Z: f64 = 3.46;
     let t = &default_run()["tensors"]["stress"];
     let m = |a: usize, b: usize| t["mean"][a][b].as_f64().unwrap();
     let e = |a: usize, b: usize| t["stderr"][a][b].as_f64().unwrap();
     for (a, b) in [(0, 1), (0, 2), (1, 2)] {
         let combined = (e(a, b).powi(2) + e(b, a).powi(2)).sqrt();
         assert!(
-            (m(a, b) - m(b, a)).abs() <= 3.0 * combined.max(1e-12),
+            (m(a, b) - m(b, a)).abs() <= Z * combined.max(1e-12),
             "P[{a}][{b}] vs P[{b}][{a}]"
         );
     }
     // Shear in x-y: the x-z and y-z components vanish by symmetry, p_xy does not.
     for (a, b) in [(0, 2), (1, 2)] {
         assert!(
-            m(a, b).abs() < 3.0 * e(a, b),
+            m(a, b).abs() < Z * e(a, b),
             "P[{a}][{b}] = {} ± {}",
             m(a, b),
             e(a, b)

@@ -1,0 +1,525 @@
+//! Trajectories for OVITO and friends: LAMMPS text dumps (`lammps_dump`) and
+//! extended XYZ (`extxyz`), a frame at the start of production and every
+//! `every` steps after it, streamed into a file in the run's output folder.
+//!
+//! ```toml
+//! [[observers]]
+//! type = "lammps_dump"     # or "extxyz"
+//! every = 1000             # steps between frames (required)
+//! file = "dump.lammpstrj"  # optional; "trajectory.extxyz" for extxyz
+//! ```
+//!
+//! **The cell.** The orthogonal Lees-Edwards cell with its image rows shifted
+//! by the offset `delta` is the same lattice as the tilted (triclinic) cell
+//! `a = (Lx, 0, 0)`, `b = (xy, Ly, 0)`, `c = (0, 0, Lz)` with `xy = delta`
+//! folded into `[-Lx/2, Lx/2)` (a shift by `delta - Lx` is the shift by
+//! `delta` seen from the next periodic image in x). Both formats describe the
+//! cell that way ([`TiltedCell`]), so a viewer draws the sheared cell and finds
+//! neighbours across the sheared boundary; the LAMMPS header gives the
+//! enclosing box, `xlo_bound = xlo + min(0, xy)` and `xhi_bound = xhi + max(0, xy)`
+//! (the general `min(0, xy, xz, xy + xz)` with `xz = yz = 0`).
+//!
+//! **Positions.** A point of the orthogonal cell lies in the tilted one only
+//! when `0 <= x - (xy/Ly) y < Lx`; otherwise it is moved by `Lx` (a true
+//! periodic image) so that it does, and viewers see every atom inside the cell.
+//!
+//! **Columns.** `id type x y z vx vy vz radius fx fy fz` (LAMMPS) and
+//! `species:S:1:pos:R:3:velo:R:3:radius:R:1:force:R:3` (extended XYZ; species
+//! `X`, with `Time`, `Step` and `pbc="T T T"` on the comment line). Velocities
+//! are in the laboratory frame (mean flow included); forces are each
+//! particle's total. Numbers are written in the shortest form that reads back
+//! to the same bits.
+//!
+//! Each frame is flushed as it is written, so a killed run leaves whole
+//! frames. A write error stops the trajectory and fails the run
+//! ([`Observer::failure`]).
+
+use serde::{Deserialize, Serialize};
+use shearcell_core::DVec3;
+use shearcell_core::cell::LeesEdwardsCell;
+use shearcell_core::observer::{Observer, ObserverContext, ObserverSpec, Report, Sample};
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// The settings both trajectory formats take.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectorySpec {
+    /// Steps between frames (at least 1).
+    pub every: u64,
+    /// File name in the output folder (a plain name, no folders).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+}
+
+/// Scene entry `[[observers]] type = "lammps_dump"`: a LAMMPS text dump.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct LammpsDumpSpec(pub TrajectorySpec);
+
+/// Scene entry `[[observers]] type = "extxyz"`: extended XYZ.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct ExtXyzSpec(pub TrajectorySpec);
+
+#[typetag::serde(name = "lammps_dump")]
+impl ObserverSpec for LammpsDumpSpec {
+    fn build(&self, ctx: &ObserverContext) -> Box<dyn Observer> {
+        Box::new(Trajectory::open(
+            "lammps_dump",
+            &self.0,
+            "dump.lammpstrj",
+            ctx,
+            lammps_frame,
+        ))
+    }
+}
+
+#[typetag::serde(name = "extxyz")]
+impl ObserverSpec for ExtXyzSpec {
+    fn build(&self, ctx: &ObserverContext) -> Box<dyn Observer> {
+        Box::new(Trajectory::open(
+            "extxyz",
+            &self.0,
+            "trajectory.extxyz",
+            ctx,
+            extxyz_frame,
+        ))
+    }
+}
+
+/// The Lees-Edwards cell described as a tilted cell with lattice vectors
+/// `a = (Lx, 0, 0)`, `b = (xy, Ly, 0)`, `c = (0, 0, Lz)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TiltedCell {
+    /// Edge lengths `(Lx, Ly, Lz)`.
+    pub length: DVec3,
+    /// The tilt: the Lees-Edwards offset folded into `[-Lx/2, Lx/2)`.
+    pub xy: f64,
+}
+
+impl TiltedCell {
+    /// The tilted description of a Lees-Edwards cell.
+    pub fn of(cell: &LeesEdwardsCell) -> Self {
+        let lx = cell.length.x;
+        Self {
+            length: cell.length,
+            xy: cell.offset - lx * (cell.offset / lx + 0.5).floor(),
+        }
+    }
+
+    /// The lattice vectors `a`, `b`, `c`.
+    pub fn lattice(&self) -> [DVec3; 3] {
+        let l = self.length;
+        [
+            DVec3::new(l.x, 0.0, 0.0),
+            DVec3::new(self.xy, l.y, 0.0),
+            DVec3::new(0.0, 0.0, l.z),
+        ]
+    }
+
+    /// The three lines of a LAMMPS `BOX BOUNDS xy xz yz` header:
+    /// `xlo_bound xhi_bound xy`, `ylo_bound yhi_bound xz`, `zlo_bound zhi_bound yz`.
+    pub fn lammps_bounds(&self) -> [[f64; 3]; 3] {
+        let (l, xy) = (self.length, self.xy);
+        [
+            [xy.min(0.0), l.x + xy.max(0.0), xy],
+            [0.0, l.y, 0.0],
+            [0.0, l.z, 0.0],
+        ]
+    }
+
+    /// A position of the orthogonal cell, moved by a multiple of `Lx` so that
+    /// it lies in the tilted cell: `0 <= x - (xy/Ly) y < Lx`.
+    pub fn wrap(&self, r: DVec3) -> DVec3 {
+        let l = self.length;
+        let along_a = (r.x - self.xy * r.y / l.y) / l.x;
+        DVec3::new(r.x - l.x * along_a.floor(), r.y, r.z)
+    }
+}
+
+/// Writes one frame in a format.
+type FrameWriter = fn(&mut dyn Write, &Sample<'_>, &TiltedCell) -> io::Result<()>;
+
+/// Streams frames of a trajectory into a file.
+pub struct Trajectory {
+    name: &'static str,
+    every: u64,
+    path: PathBuf,
+    out: Option<BufWriter<File>>,
+    frame: FrameWriter,
+    frames: u64,
+    error: Option<String>,
+}
+
+impl Trajectory {
+    /// Create the file in the output folder; a failure is kept for [`Observer::failure`].
+    fn open(
+        name: &'static str,
+        spec: &TrajectorySpec,
+        default_file: &str,
+        ctx: &ObserverContext,
+        frame: FrameWriter,
+    ) -> Self {
+        let file = spec.file.as_deref().unwrap_or(default_file);
+        let path = ctx
+            .output_dir
+            .as_deref()
+            .unwrap_or(Path::new(""))
+            .join(file);
+        let opened = Self::create(name, spec.every, file, ctx.output_dir.as_deref());
+        let (out, error) = match opened {
+            Ok(out) => (Some(out), None),
+            Err(e) => (None, Some(e)),
+        };
+        Self {
+            name,
+            every: spec.every.max(1),
+            path,
+            out,
+            frame,
+            frames: 0,
+            error,
+        }
+    }
+
+    fn create(
+        name: &str,
+        every: u64,
+        file: &str,
+        dir: Option<&Path>,
+    ) -> Result<BufWriter<File>, String> {
+        if every == 0 {
+            return Err(format!("observers.{name}.every = 0: must be at least 1"));
+        }
+        if Path::new(file).file_name() != Some(file.as_ref()) {
+            return Err(format!(
+                "observers.{name}.file = {file:?}: must be a plain file name (it is written into the run's output folder)"
+            ));
+        }
+        let dir = dir.ok_or_else(|| {
+            format!("observer `{name}` writes a file, but this run has no output folder")
+        })?;
+        let path = dir.join(file);
+        std::fs::create_dir_all(dir)
+            .and_then(|()| File::create(&path))
+            .map(BufWriter::new)
+            .map_err(|e| format!("observer `{name}`: creating {}: {e}", path.display()))
+    }
+
+    fn write(&mut self, s: &Sample<'_>) {
+        let Some(out) = &mut self.out else { return };
+        let written = (self.frame)(out, s, &TiltedCell::of(s.cell)).and_then(|()| out.flush());
+        match written {
+            Ok(()) => self.frames += 1,
+            Err(e) => {
+                self.error = Some(format!(
+                    "observer `{}`: writing {}: {e}",
+                    self.name,
+                    self.path.display()
+                ));
+                self.out = None;
+            }
+        }
+    }
+}
+
+impl Observer for Trajectory {
+    fn name(&self) -> &str {
+        self.name
+    }
+
+    fn every(&self) -> u64 {
+        self.every
+    }
+
+    fn needs_pairs(&self) -> bool {
+        false
+    }
+
+    fn begin(&mut self, s: &Sample<'_>) {
+        self.write(s);
+    }
+
+    fn observe(&mut self, s: &Sample<'_>) {
+        self.write(s);
+    }
+
+    fn report(&self, r: &mut Report) {
+        r.extra.insert(
+            self.name.into(),
+            serde_json::json!({
+                "file": self.path.display().to_string(),
+                "frames": self.frames,
+                "every": self.every,
+            }),
+        );
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.error.clone()
+    }
+}
+
+/// The columns after the id (and type): position in the tilted cell,
+/// velocity, radius, force.
+fn atom_columns(
+    out: &mut dyn Write,
+    s: &Sample<'_>,
+    cell: &TiltedCell,
+    i: usize,
+) -> io::Result<()> {
+    let p = s.particles;
+    let (r, v, f) = (cell.wrap(p.position[i]), p.velocity[i], p.force[i]);
+    writeln!(
+        out,
+        "{:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
+        r.x, r.y, r.z, v.x, v.y, v.z, p.radius[i], f.x, f.y, f.z
+    )
+}
+
+/// Numbers separated by spaces, exact zeros as `0` for the eye.
+fn header_numbers(x: &[f64]) -> String {
+    let text: Vec<String> = x
+        .iter()
+        .map(|&x| {
+            if x == 0.0 {
+                "0".to_string()
+            } else {
+                format!("{x:e}")
+            }
+        })
+        .collect();
+    text.join(" ")
+}
+
+/// One frame of a LAMMPS text dump.
+fn lammps_frame(out: &mut dyn Write, s: &Sample<'_>, cell: &TiltedCell) -> io::Result<()> {
+    let n = s.particles.len();
+    write!(
+        out,
+        "ITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS xy xz yz pp pp pp\n",
+        s.step
+    )?;
+    for line in cell.lammps_bounds() {
+        writeln!(out, "{}", header_numbers(&line))?;
+    }
+    writeln!(out, "ITEM: ATOMS id type x y z vx vy vz radius fx fy fz")?;
+    for i in by_id(s) {
+        write!(out, "{} 1 ", s.particles.id[i] + 1)?;
+        atom_columns(out, s, cell, i)?;
+    }
+    Ok(())
+}
+
+/// Particle indices in the order of their ids: the engine reorders particles
+/// in memory, and frames list them the same way every time (as LAMMPS's
+/// `dump_modify sort id`), so a viewer can follow each sphere.
+fn by_id(s: &Sample<'_>) -> Vec<usize> {
+    let ids = &s.particles.id;
+    let mut order = vec![0; ids.len()];
+    for (i, &id) in ids.iter().enumerate() {
+        order[id as usize] = i;
+    }
+    order
+}
+
+/// One frame of extended XYZ.
+fn extxyz_frame(out: &mut dyn Write, s: &Sample<'_>, cell: &TiltedCell) -> io::Result<()> {
+    let n = s.particles.len();
+    let lattice: Vec<f64> = cell.lattice().iter().flat_map(|v| v.to_array()).collect();
+    writeln!(
+        out,
+        "{n}\nLattice=\"{}\" Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:force:R:3 \
+         Time={:e} Step={} pbc=\"T T T\"",
+        header_numbers(&lattice),
+        s.time,
+        s.step
+    )?;
+    for i in by_id(s) {
+        write!(out, "X ")?;
+        atom_columns(out, s, cell, i)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shearcell_core::forces::PairTotals;
+    use shearcell_core::particles::Particles;
+
+    /// A 5 x 4 x 3 cell with the given offset, and particles placed all over it.
+    fn scene(offset: f64) -> (LeesEdwardsCell, Particles) {
+        let mut cell = LeesEdwardsCell::new(DVec3::new(5.0, 4.0, 3.0), 0.7);
+        cell.offset = offset;
+        let mut p = Particles::uniform(40, 1.0, 1.0);
+        for (k, r) in p.position.iter_mut().enumerate() {
+            let t = k as f64;
+            *r = DVec3::new((1.37 * t) % 5.0, (0.91 * t) % 4.0, (0.53 * t) % 3.0);
+        }
+        for (k, v) in p.velocity.iter_mut().enumerate() {
+            *v = DVec3::new(0.1 * k as f64, -1.0 / 3.0, 2e-7);
+        }
+        p.force[3] = DVec3::new(-12.5, 1e-20, 0.0);
+        (cell, p)
+    }
+
+    fn frame(cell: &LeesEdwardsCell, p: &Particles, writer: FrameWriter) -> String {
+        let pairs = PairTotals::default();
+        let s = Sample {
+            step: 1200,
+            time: 0.75,
+            wall_seconds: 0.0,
+            cell,
+            particles: p,
+            pairs: &pairs,
+            dissipated: 0.0,
+            collisions: 0,
+        };
+        let mut out = Vec::new();
+        writer(&mut out, &s, &TiltedCell::of(cell)).unwrap();
+        String::from_utf8(out).unwrap()
+    }
+
+    fn numbers(line: &str) -> Vec<f64> {
+        line.split_whitespace()
+            .map(|x| x.parse().unwrap())
+            .collect()
+    }
+
+    /// `r` and `q` are the same point of the periodic lattice, to 1e-9.
+    fn same_modulo_lattice(r: DVec3, q: DVec3, cell: &TiltedCell) {
+        let d = q - r;
+        let l = cell.length;
+        // d = i a + j b + k c with integers i, j, k.
+        let j = d.y / l.y;
+        let i = (d.x - j * cell.xy) / l.x;
+        let k = d.z / l.z;
+        for s in [i, j, k] {
+            assert!((s - s.round()).abs() < 1e-9, "{r} -> {q}: {i} {j} {k}");
+        }
+    }
+
+    #[test]
+    fn the_tilt_is_the_offset_folded_into_half_the_cell() {
+        for (offset, xy) in [
+            (0.0, 0.0),
+            (1.3, 1.3),
+            (2.49, 2.49),
+            (2.5, -2.5),
+            (4.2, -0.8),
+        ] {
+            let (cell, _) = scene(offset);
+            let t = TiltedCell::of(&cell);
+            assert!((t.xy - xy).abs() < 1e-12, "{offset} -> {}", t.xy);
+            // The row above is shifted by the offset: b is a lattice vector of
+            // the Lees-Edwards images, (offset, Ly, 0), modulo a.
+            let image = DVec3::new(offset, 4.0, 0.0);
+            same_modulo_lattice(image, t.lattice()[1], &t);
+        }
+    }
+
+    #[test]
+    fn lammps_header_gives_the_enclosing_box_and_the_tilt() {
+        for (offset, bounds) in [
+            (1.3, ["0 6.3 1.3", "0 4e0 0", "0 3e0 0"]),
+            (4.2, ["-0.8 5 -0.8", "0 4e0 0", "0 3e0 0"]),
+        ] {
+            let (cell, p) = scene(offset);
+            let text = frame(&cell, &p, lammps_frame);
+            let lines: Vec<&str> = text.lines().collect();
+            assert_eq!(
+                lines[..5],
+                [
+                    "ITEM: TIMESTEP",
+                    "1200",
+                    "ITEM: NUMBER OF ATOMS",
+                    "40",
+                    "ITEM: BOX BOUNDS xy xz yz pp pp pp"
+                ]
+            );
+            // Compare numerically: the last digits of 4.2 - 5 are rounding.
+            for (line, want) in lines[5..8].iter().zip(bounds) {
+                for (a, b) in numbers(line).iter().zip(numbers(want)) {
+                    assert!((a - b).abs() < 1e-12, "{line} vs {want}");
+                }
+            }
+            assert_eq!(
+                lines[8],
+                "ITEM: ATOMS id type x y z vx vy vz radius fx fy fz"
+            );
+            assert_eq!(lines.len(), 9 + 40);
+        }
+    }
+
+    #[test]
+    fn extxyz_header_has_the_tilted_lattice() {
+        let (cell, p) = scene(1.3);
+        let text = frame(&cell, &p, extxyz_frame);
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("40"));
+        assert_eq!(
+            lines.next(),
+            Some(
+                "Lattice=\"5e0 0 0 1.3e0 4e0 0 0 0 3e0\" \
+                 Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:force:R:3 \
+                 Time=7.5e-1 Step=1200 pbc=\"T T T\""
+            )
+        );
+        assert_eq!(lines.count(), 40);
+    }
+
+    #[test]
+    fn positions_read_back_inside_the_tilted_cell_and_equal_modulo_the_lattice() {
+        for offset in [0.0, 1.3, 2.5, 4.2] {
+            let (cell, p) = scene(offset);
+            let tilted = TiltedCell::of(&cell);
+            for (writer, skip, first) in [(lammps_frame as FrameWriter, 9, 2), (extxyz_frame, 2, 1)]
+            {
+                let text = frame(&cell, &p, writer);
+                for (k, line) in text.lines().skip(skip).enumerate() {
+                    let cols: Vec<&str> = line.split_whitespace().collect();
+                    let x = numbers(&cols[first..].join(" "));
+                    let q = DVec3::new(x[0], x[1], x[2]);
+                    same_modulo_lattice(p.position[k], q, &tilted);
+                    let along_a = (q.x - tilted.xy * q.y / 4.0) / 5.0;
+                    assert!((0.0..1.0).contains(&along_a), "{q} outside the tilted cell");
+                    // Velocity, radius and force read back to the same bits.
+                    assert_eq!(x[3..6], p.velocity[k].to_array());
+                    assert_eq!(x[6], 0.5);
+                    assert_eq!(x[7..10], p.force[k].to_array());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn without_an_output_folder_the_trajectory_fails_before_the_run() {
+        let (cell, _) = scene(0.0);
+        let ctx = ObserverContext {
+            particles: 40,
+            volume: cell.volume(),
+            diameter: 1.0,
+            mass: 1.0,
+            material_density: 1.0,
+            shear_rate: 0.7,
+            dt: 1e-3,
+            sample_every: 10,
+            output_dir: None,
+        };
+        let spec = LammpsDumpSpec(TrajectorySpec {
+            every: 100,
+            file: None,
+        });
+        let why = spec.build(&ctx).failure().unwrap();
+        assert!(why.contains("no output folder"), "{why}");
+        let spec = ExtXyzSpec(TrajectorySpec {
+            every: 100,
+            file: Some("../elsewhere.xyz".into()),
+        });
+        let why = spec.build(&ctx).failure().unwrap();
+        assert!(why.contains("plain file name"), "{why}");
+    }
+}
