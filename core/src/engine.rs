@@ -292,6 +292,12 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         let mut phases = self.profile.unwrap_or_default();
         let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
         self.kick();
+        // Thermostat after each half kick, so that the drift uses velocities
+        // already held at the target (after the whole step only, the error
+        // under shear is first order in dt).
+        if let Some(t) = &self.thermostat {
+            t.apply(&mut self.world);
+        }
         self.world.cell.advance(self.dt);
         self.drift();
         clock.lap(&mut phases.integration);
