@@ -10,7 +10,8 @@
 //!   standard errors, Walton & Braun's values, Hoover's, and our deviation from
 //!   Hoover in combined standard errors `sqrt(stderr^2 + sigma_H^2)`, with
 //!   Hoover's stated `sigma_H` (0.002 kinetic, 0.005 potential); then the total
-//!   energy per particle. A row passes within [`PASS_SIGMAS`] combined errors.
+//!   energy per particle (Hoover's uncertainty for it from
+//!   [`hoover_energy_sigma`]). A row passes within [`PASS_SIGMAS`] combined errors.
 //!   `--json` writes the same numbers ([`Validation`]); `--out` keeps the run's
 //!   `summary.json` and `timeseries.csv`.
 //! * `--convergence` shows what accuracy costs, as two tables printed and
@@ -26,7 +27,7 @@
 //!     with the observed order of convergence.
 //!
 //! The systematic changes are far smaller than the statistical error of an
-//! affordable run (at dt = 0.006 the total energy moves by about 0.003, while a
+//! affordable run (at dt = 0.006 the total energy moves by about 0.001, while a
 //! run of length 50 has a standard error near 0.003), so independent runs
 //! cannot resolve them. Instead each time step integrates the same segments:
 //! one reference trajectory at the finest step is cut into
@@ -44,11 +45,11 @@
 //! 0.006) because the finest step has an error of its own.
 //!
 //! What to expect: velocity Verlet alone is of second order (without shear
-//! the same measurement gives 2.0), but the thermostat rescales the velocities
-//! only after each whole step, so the positions are drifted with velocities
-//! not yet cooled for that step's shear heating. In steady shear this adds an
-//! error of first order in dt, and the observed order falls between 1 and 2,
-//! nearer 1 the finer the step. For `phi ~ r^-12` the virial is 12 times the
+//! the same measurement gives 2.0). The thermostat rescales the velocities
+//! after each half kick; with it only after the whole step, the positions were
+//! drifted with velocities not yet cooled for that step's shear heating, and
+//! the energy error at dt = 0.006 was 0.0028 (now 0.0009). The observed order
+//! under shear is still between 1 and 2 (about 1.3-1.4). For `phi ~ r^-12` the virial is 12 times the
 //! potential energy, so the trace changes by exactly `12 N/V` times the total
 //! energy per particle and both give the same order.
 
@@ -81,6 +82,16 @@ pub const POTENTIAL_SIGMA: f64 = 0.005;
 pub const PASS_SIGMAS: f64 = 3.0;
 /// Hoover's total energy per particle.
 pub const HOOVER_ENERGY: f64 = 3.656;
+/// The uncertainty of Hoover's total energy per particle, which he does not
+/// state, from his stated potential-stress uncertainty: for `phi = r^-12`
+/// the virial is `12 U`, so `U/N = (V/N) tr(P_pot) / 12`, and three diagonal
+/// components each uncertain by [`POTENTIAL_SIGMA`] give
+/// `(V/N) sqrt(3) POTENTIAL_SIGMA / 12` (number density `0.6 sqrt 2`); the
+/// kinetic part is held fixed by the thermostat.
+pub fn hoover_energy_sigma() -> f64 {
+    let volume_per_particle = 1.0 / (0.6 * std::f64::consts::SQRT_2);
+    volume_per_particle * 3f64.sqrt() * POTENTIAL_SIGMA / 12.0
+}
 /// Walton & Braun's total energy per particle.
 pub const WALTON_BRAUN_ENERGY: f64 = 3.654;
 /// Production times of the statistical convergence table.
@@ -304,12 +315,13 @@ pub struct Energy {
     pub hoover: f64,
     /// Walton & Braun's value.
     pub walton_braun: f64,
-    /// `(ours - hoover) / stderr`: Hoover states no uncertainty for it.
+    /// `(ours - hoover)` over the combined error of ours and
+    /// [`hoover_energy_sigma`].
     pub deviation_sigmas: f64,
 }
 
 impl Energy {
-    /// Within [`PASS_SIGMAS`] of our standard errors of Hoover's value.
+    /// Within [`PASS_SIGMAS`] combined standard errors of Hoover's value.
     pub fn passes(&self) -> bool {
         self.deviation_sigmas.abs() <= PASS_SIGMAS
     }
@@ -343,7 +355,7 @@ impl Validation {
                 stderr: e.stderr,
                 hoover: HOOVER_ENERGY,
                 walton_braun: WALTON_BRAUN_ENERGY,
-                deviation_sigmas: (e.mean - HOOVER_ENERGY) / e.stderr,
+                deviation_sigmas: (e.mean - HOOVER_ENERGY) / e.stderr.hypot(hoover_energy_sigma()),
             },
             time: number(summary, "production_time")?,
             wall_seconds: number(summary, "wall_seconds")?,
@@ -399,9 +411,10 @@ impl Validation {
             out,
             "overall: {} ({failed} of {} rows beyond {PASS_SIGMAS} sigma; sigma combines our \
              standard error with Hoover's {KINETIC_SIGMA} kinetic, {POTENTIAL_SIGMA} potential, \
-             and is our standard error alone for the energy)",
+             and {:.5} for the energy, from his potential-stress error by the virial theorem)",
             verdict(self.passes()),
-            self.components.len() + 1
+            self.components.len() + 1,
+            hoover_energy_sigma()
         );
         out
     }

@@ -34,6 +34,18 @@ pub struct World {
 }
 
 impl World {
+    /// A world at time zero, nothing dissipated yet.
+    pub fn new(particles: Particles, cell: LeesEdwardsCell) -> Self {
+        Self {
+            particles,
+            cell,
+            time: 0.0,
+            step: 0,
+            dissipated: 0.0,
+            collisions: 0,
+        }
+    }
+
     /// Peculiar kinetic energy `sum (1/2) m c^2`.
     pub fn peculiar_kinetic_energy(&self) -> f64 {
         let p = &self.particles;
@@ -205,28 +217,21 @@ impl<L: ContactLaw> Engine<L> {
     }
 
     fn forces(&mut self, tally: bool) -> PairTotals {
-        let w = &mut self.world;
-        if tally {
-            accumulate::<L, true>(
-                &self.law,
-                &mut w.particles,
-                &w.cell,
-                &self.list,
-                &mut self.history,
-                self.dt,
-                &mut self.scratch,
-            )
+        let pass = if tally {
+            accumulate::<L, true>
         } else {
-            accumulate::<L, false>(
-                &self.law,
-                &mut w.particles,
-                &w.cell,
-                &self.list,
-                &mut self.history,
-                self.dt,
-                &mut self.scratch,
-            )
-        }
+            accumulate::<L, false>
+        };
+        let w = &mut self.world;
+        pass(
+            &self.law,
+            &mut w.particles,
+            &w.cell,
+            &self.list,
+            &mut self.history,
+            self.dt,
+            &mut self.scratch,
+        )
     }
 
     fn kick(&mut self) {

@@ -371,8 +371,8 @@ mod tests {
         }
     }
 
-    #[test]
-    fn history_survives_a_rebuild_for_pairs_still_listed() {
+    /// Three spheres all within range 1 of each other, listed.
+    fn three_in_contact() -> (LeesEdwardsCell, Vec<DVec3>, VerletList, Vec<u32>) {
         let cell = LeesEdwardsCell::new(DVec3::splat(6.0), 1.0);
         let pos = vec![
             DVec3::new(1.0, 1.0, 1.0),
@@ -382,6 +382,12 @@ mod tests {
         let mut list = VerletList::new(1.0, 0.0);
         let mut hist: Vec<u32> = Vec::new();
         list.rebuild(&cell, &pos, &mut hist);
+        (cell, pos, list, hist)
+    }
+
+    #[test]
+    fn history_survives_a_rebuild_for_pairs_still_listed() {
+        let (cell, pos, mut list, mut hist) = three_in_contact();
         assert_eq!(listed(&list, 3), vec![(0, 1), (0, 2), (1, 2)]);
         hist.copy_from_slice(&[10, 20, 30]);
         // Particle 2 moves away from both: pairs (0,2), (1,2) leave the list.
@@ -396,15 +402,7 @@ mod tests {
 
     #[test]
     fn history_follows_a_renumbering() {
-        let cell = LeesEdwardsCell::new(DVec3::splat(6.0), 1.0);
-        let pos = vec![
-            DVec3::new(1.0, 1.0, 1.0),
-            DVec3::new(1.9, 1.0, 1.0),
-            DVec3::new(1.5, 1.7, 1.0),
-        ];
-        let mut list = VerletList::new(1.0, 0.0);
-        let mut hist: Vec<u32> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist);
+        let (cell, pos, mut list, mut hist) = three_in_contact();
         hist.copy_from_slice(&[10, 0, 30]); // pairs (0,1), (0,2), (1,2)
         // New order: old 2, old 0, old 1.
         let order = [2u32, 0, 1];

@@ -79,14 +79,7 @@ pub fn prepare_in(scene: Scene, output_dir: Option<&Path>) -> Result<Prepared, C
     let mut particles = Particles::uniform(sys.particles, sys.diameter, mass);
     particles.velocity = thermal_velocities(scene.seed, &position, &cell, speed);
     particles.position = position;
-    let world = World {
-        particles,
-        cell,
-        time: 0.0,
-        step: 0,
-        dissipated: 0.0,
-        collisions: 0,
-    };
+    let world = World::new(particles, cell);
     let run = &scene.run;
     crate::error::positive("run.skin", run.skin)?;
     if run.sample_every == 0 {

@@ -63,6 +63,16 @@ impl Columns {
         out
     }
 
+    /// The samples as JSON, for checkpoints.
+    pub fn save(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(self).ok()
+    }
+
+    /// Replace the samples with those saved by [`save`](Self::save).
+    pub fn restore_json(&mut self, state: serde_json::Value) -> Result<(), String> {
+        self.restore(serde_json::from_value(state).map_err(|e| e.to_string())?)
+    }
+
     /// Replace the samples with those of a checkpoint, if its columns match.
     pub fn restore(&mut self, saved: Columns) -> Result<(), String> {
         if saved.names != self.names {

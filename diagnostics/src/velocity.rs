@@ -72,12 +72,11 @@ impl Observer for VelocityObserver {
     }
 
     fn save(&self) -> Option<serde_json::Value> {
-        serde_json::to_value(&self.columns).ok()
+        self.columns.save()
     }
 
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
-        self.columns
-            .restore(serde_json::from_value(state).map_err(|e| e.to_string())?)
+        self.columns.restore_json(state)
     }
 
     fn report(&self, r: &mut Report) {

@@ -47,14 +47,7 @@ fn collide(e: f64, masses: [f64; 2], v0: f64) -> Collision {
             .sum()
     };
     let before = kinetic(&particles);
-    let world = World {
-        particles,
-        cell: LeesEdwardsCell::new(DVec3::splat(5.0), 0.0),
-        time: 0.0,
-        step: 0,
-        dissipated: 0.0,
-        collisions: 0,
-    };
+    let world = World::new(particles, LeesEdwardsCell::new(DVec3::splat(5.0), 0.0));
     let setup = Setup {
         world,
         dt: None,
