@@ -927,7 +927,10 @@ mod tests {
         );
         // 0.01 is 2.8 combined sigmas for the kinetic parts, 1.7 for the potential.
         assert!(v.components.iter().all(Component::passes));
-        assert!((v.total_energy_per_particle.deviation_sigmas + 3.0).abs() < 1e-9);
+        let energy = (3.65 - HOOVER_ENERGY) / 0.002f64.hypot(hoover_energy_sigma());
+        assert!((v.total_energy_per_particle.deviation_sigmas - energy).abs() < 1e-9);
+        // The derived uncertainty: (V/N) sqrt(3) 0.005 / 12 at number density 0.6 sqrt 2.
+        assert!((hoover_energy_sigma() - 0.000850).abs() < 1e-6);
         assert!(
             !Validation::from_summary(&summary(0.02, 0.003))
                 .unwrap()
