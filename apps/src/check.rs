@@ -119,6 +119,18 @@ pub fn cases() -> Vec<Case> {
         ));
     }
     c.push((
+        "r^-12 soft spheres, nu = 0.55".into(),
+        vec![
+            (HOOVER_BASE, None),
+            ("system.solids_fraction", Some("0.55")),
+            ("run.dt", Some("0.003")),
+            ("run.warmup_time", Some("2.0")),
+            ("run.production_time", Some("10.0")),
+            ("run.warmup_strain", None),
+            ("run.production_strain", None),
+        ],
+    ));
+    c.push((
         "dt = t_c/5, not forced".into(),
         vec![("run.dt", Some("4.0e-4")), ("run.steps_per_contact", None)],
     ));
@@ -146,11 +158,20 @@ fn default_contact_time() -> f64 {
     default_law().contact_time(0.5, 1.0).unwrap_or(0.0)
 }
 
+/// An edit that makes a case start from `scenes/hoover.toml` instead of the
+/// default scene.
+pub const HOOVER_BASE: &str = "<hoover>";
+
 /// Run one case.
 pub fn run_case(name: &str, edits: Edits<'_>) -> Result<Row> {
+    let base = if edits.iter().any(|(k, _)| *k == HOOVER_BASE) {
+        crate::validate::HOOVER_SCENE
+    } else {
+        DEFAULT_SCENE
+    };
     let mut all: Vec<(&str, Option<&str>)> = SHORT.to_vec();
-    all.extend_from_slice(edits);
-    let text = variant(DEFAULT_SCENE, &all)?;
+    all.extend(edits.iter().filter(|(k, _)| *k != HOOVER_BASE));
+    let text = variant(base, &all)?;
     let start = Instant::now();
     let row = |status, reason: String, s: Option<&Value>| {
         let q = |k: &str| s.and_then(|s| s["quantities"][k]["mean"].as_f64());

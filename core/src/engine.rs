@@ -27,7 +27,7 @@ pub struct World {
     pub time: f64,
     /// Steps taken.
     pub step: u64,
-    /// Energy dissipated by contacts so far.
+    /// Energy dissipated by contacts, or taken out by a thermostat, so far.
     pub dissipated: f64,
     /// Contacts begun so far.
     pub collisions: u64,

@@ -27,6 +27,9 @@ impl Thermostat {
                     return;
                 }
                 let scale = (kinetic_energy * n / current).sqrt();
+                // The energy the thermostat takes out is a sink like contact
+                // dissipation, for the energy budget.
+                world.dissipated += current - kinetic_energy * n;
                 let gdot = world.cell.shear_rate;
                 let p = &mut world.particles;
                 for (r, v) in p.position.iter().zip(p.velocity.iter_mut()) {
