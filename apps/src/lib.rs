@@ -7,12 +7,17 @@
 //! shear flow ([`validate`]).
 //! `shearcell check stability` runs stiff and extreme scenes ([`check`]);
 //! `shearcell bench` measures speed ([`bench`]).
+//! `shearcell sweep SWEEP.toml` runs a parameter study in parallel, resumably
+//! ([`sweep`]); `shearcell report DIR` draws the Walton & Braun figures and
+//! writes `report.md` from its `results.csv` ([`report`], figures by [`plot`]).
 
 pub mod bench;
 pub mod check;
 pub mod output;
 pub mod plot;
 pub mod registry;
+pub mod report;
 pub mod runner;
+pub mod sweep;
 pub mod table;
 pub mod validate;

@@ -52,6 +52,31 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run a parameter study: every state point of a sweep file, in parallel.
+    Sweep {
+        /// Sweep file (TOML): a base scene and the axes to vary.
+        file: PathBuf,
+        /// Output folder (default: out/<sweep-name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// State points run at once (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Check the file and list its state points with their steps; run nothing.
+        #[arg(long)]
+        check: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Figures (SVG, PNG) and report.md from a sweep's results.csv.
+    Report {
+        /// The sweep's output folder (holding results.csv and points/).
+        results: PathBuf,
+        /// Output folder (default: RESULTS/report/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Checks of numerical stability.
     Check {
         #[command(subcommand)]
@@ -138,6 +163,23 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Check {
             what: CheckWhat::Stability { out, convergence },
         } => check_stability(&out, convergence),
+        Command::Sweep {
+            file,
+            out,
+            threads,
+            check,
+            quiet,
+        } => sweep(&file, out, threads, check, quiet),
+        Command::Report { results, out } => {
+            let out = out.unwrap_or_else(|| results.join("report"));
+            let written = shearcell_app::report::write(&results, &out)?;
+            println!(
+                "{} figures (SVG and PNG) and {}",
+                written.figures.len(),
+                written.markdown.display()
+            );
+            Ok(())
+        }
         Command::Validate { args, quiet } => {
             let bar = progress_bar(quiet);
             let report =
@@ -232,6 +274,57 @@ fn run(
         done.summary["simulated_time"].as_f64().unwrap_or(0.0),
         done.summary["wall_seconds"].as_f64().unwrap_or(0.0),
         dir.display()
+    );
+    Ok(())
+}
+
+fn sweep(
+    file: &std::path::Path,
+    out: Option<PathBuf>,
+    threads: Option<usize>,
+    check: bool,
+    quiet: bool,
+) -> Result<()> {
+    let started = std::time::Instant::now();
+    let study = shearcell_app::sweep::Sweep::load(file)?;
+    eprintln!(
+        "sweep {}: {} state points, {} steps in all",
+        study.name,
+        study.points.len(),
+        study.points.iter().map(|p| p.steps).sum::<u64>()
+    );
+    if check {
+        for p in &study.points {
+            println!("{:<40} {:>12} steps", p.id, p.steps);
+        }
+        return Ok(());
+    }
+    let out = out.unwrap_or_else(|| study.default_out_dir());
+    let opts = shearcell_app::sweep::Options {
+        out,
+        threads,
+        quiet,
+    };
+    let outcome = study.run(&opts)?;
+    println!(
+        "sweep {}: {} state points ({} run, {} already finished, {} failed) in {:.1} s wall \
+         on {} threads; results in {}",
+        study.name,
+        study.points.len(),
+        outcome.ran,
+        outcome.skipped,
+        outcome.failed.len(),
+        started.elapsed().as_secs_f64(),
+        outcome.threads,
+        outcome.results.display()
+    );
+    for (id, e) in &outcome.failed {
+        eprintln!("state point {id} failed: {e:#}");
+    }
+    anyhow::ensure!(
+        outcome.failed.is_empty(),
+        "{} state points failed; run the sweep again to retry them",
+        outcome.failed.len()
     );
     Ok(())
 }

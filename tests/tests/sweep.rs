@@ -1,0 +1,148 @@
+//! `shearcell sweep` and `shearcell report` on a tiny sweep
+//! (`tests/scenes/sweep-tiny.toml`): results.csv holds what the points'
+//! summaries hold, a second run skips the finished points, and the report's
+//! slope table is what a weighted fit of results.csv gives.
+
+use serde_json::Value;
+use shearcell_app::report;
+use shearcell_app::sweep::{Options, ResultsTable, Sweep};
+use std::path::{Path, PathBuf};
+
+fn sweep_file() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sweep-tiny.toml")
+}
+
+struct TempDir(PathBuf);
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn summary(dir: &Path, id: &str) -> Value {
+    let path = dir.join("points").join(id).join("summary.json");
+    serde_json::from_str(&std::fs::read_to_string(&path).expect("summary")).expect("json")
+}
+
+/// The weighted least-squares slope of `(x, y, sigma)` and its standard error.
+fn fit(points: &[(f64, f64, f64)]) -> (f64, f64) {
+    let w: Vec<f64> = points.iter().map(|p| 1.0 / (p.2 * p.2)).collect();
+    let sum = |f: &dyn Fn(usize) -> f64| (0..points.len()).map(|i| w[i] * f(i)).sum::<f64>();
+    let (s, sx, sy) = (sum(&|_| 1.0), sum(&|i| points[i].0), sum(&|i| points[i].1));
+    let sxx = sum(&|i| points[i].0 * points[i].0);
+    let sxy = sum(&|i| points[i].0 * points[i].1);
+    let d = s * sxx - sx * sx;
+    ((s * sxy - sx * sy) / d, (s / d).sqrt())
+}
+
+#[test]
+fn sweep_writes_results_resumes_and_reports() {
+    let tmp = TempDir(std::env::temp_dir().join(format!("shearcell-sweep-{}", std::process::id())));
+    let out = tmp.0.join("tiny");
+    let study = Sweep::load(&sweep_file()).expect("valid sweep file");
+    assert_eq!(study.points.len(), 4);
+    let opts = Options {
+        out: out.clone(),
+        threads: Some(2),
+        quiet: true,
+    };
+    let first = study.run(&opts).expect("sweep runs");
+    assert!(first.failed.is_empty(), "{:?}", first.failed);
+    assert_eq!((first.ran, first.skipped), (4, 0));
+
+    // results.csv: one row per point, the axes, then every quantity's mean and
+    // error exactly as in the point's summary.json.
+    let table = ResultsTable::read(&out.join("results.csv")).expect("results.csv");
+    assert_eq!(&table.header[..3], ["id", "nu", "gdot"]);
+    assert_eq!(table.rows.len(), 4);
+    for (row, point) in table.rows.iter().zip(&study.points) {
+        assert_eq!(table.text(row, "id"), Some(point.id.as_str()));
+        let s = summary(&out, &point.id);
+        assert_eq!(s["complete"], Value::Bool(true));
+        let quantities = s["quantities"].as_object().expect("quantities");
+        assert!(quantities.len() > 10);
+        for (name, q) in quantities {
+            for part in ["mean", "stderr"] {
+                let column = format!("{name}_{part}");
+                assert_eq!(
+                    table.number(row, &column),
+                    q[part].as_f64(),
+                    "{}: {column}",
+                    point.id
+                );
+            }
+        }
+        let nu = s["config"]["system"]["solids_fraction"].as_f64();
+        assert_eq!(table.number(row, "config.system.solids_fraction"), nu);
+        assert_eq!(table.number(row, "nu"), nu);
+        assert_eq!(
+            table.number(row, "stress_kinetic_yy_mean"),
+            s["tensors"]["stress_kinetic"]["mean"][1][1].as_f64()
+        );
+    }
+    // The override gave one point a longer run.
+    let longer = summary(&out, "nu-0.2_gdot-2.0");
+    assert_eq!(
+        longer["config"]["run"]["production_strain"].as_f64(),
+        Some(12.0)
+    );
+
+    // A second invocation finds every point finished and runs nothing; a point
+    // whose summary is gone (or incomplete) runs again.
+    let before =
+        std::fs::read_to_string(out.join("points/nu-0.3_gdot-1.0/summary.json")).expect("read");
+    let second = study.run(&opts).expect("resume");
+    assert_eq!((second.ran, second.skipped), (0, 4));
+    let after =
+        std::fs::read_to_string(out.join("points/nu-0.3_gdot-1.0/summary.json")).expect("read");
+    assert_eq!(before, after);
+    std::fs::remove_file(out.join("points/nu-0.2_gdot-1.0/summary.json")).expect("remove");
+    let third = study.run(&opts).expect("rerun one");
+    assert_eq!((third.ran, third.skipped), (1, 3));
+
+    // The report: every figure as SVG and PNG, and a slope table that matches a
+    // weighted fit of ln(pressure) against ln(gdot) from results.csv.
+    let report_dir = out.join("report");
+    let written = report::write(&out, &report_dir).expect("report");
+    let stems = [
+        "fig1-e0.8",
+        "fig2-n1",
+        "fig3-R",
+        "fig4-pyy",
+        "fig5-pxy",
+        "fig6-friction",
+    ];
+    for stem in stems {
+        for ext in ["svg", "png"] {
+            let path = report_dir.join(format!("{stem}.{ext}"));
+            let len = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+            assert!(len > 1000, "{} missing or empty", path.display());
+        }
+    }
+    assert_eq!(written.figures.len(), stems.len());
+    let md = std::fs::read_to_string(&written.markdown).expect("report.md");
+    let table = ResultsTable::read(&out.join("results.csv")).expect("results.csv");
+    for nu in [0.2, 0.3] {
+        let points: Vec<(f64, f64, f64)> = table
+            .rows
+            .iter()
+            .filter(|r| table.number(r, "nu") == Some(nu))
+            .map(|r| {
+                let p = table.number(r, "pressure_mean").expect("pressure");
+                let e = table.number(r, "pressure_stderr").expect("error");
+                (table.number(r, "gdot").expect("gdot").ln(), p.ln(), e / p)
+            })
+            .collect();
+        assert_eq!(points.len(), 2);
+        let (slope, error) = fit(&points);
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| e = 0.8 | {nu} |")))
+            .unwrap_or_else(|| panic!("no slope row for nu = {nu} in\n{md}"));
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        assert_eq!(cells[3], format!("{slope:.4}"), "{row}");
+        assert_eq!(cells[4], format!("{error:.4}"), "{row}");
+        assert_eq!(cells[6], "2", "{row}");
+    }
+}
