@@ -16,7 +16,7 @@
 //!   collision has restitution `e = (K1/K2)^(1/2)` at any speed, and lasts
 //!   `t_c = (pi/2) (sqrt(m*/K1) + sqrt(m*/K2))`, `m* = m_i m_j / (m_i + m_j)`.
 //! * `variable_e` (parameters `k1`, `s`): `K2 = K1 + S F_max` with
-//!   `F_max = K1 alpha_max` (`S` in inverse force units), so a head-on
+//!   `F_max = K1 alpha_max` (`S` in inverse length units, since `S F_max` is a stiffness), so a head-on
 //!   collision at approach speed `v0` has `e(v0) = [omega0 / (S v0 + omega0)]^(1/2)`,
 //!   `omega0 = sqrt(K1/m*)`: harder impacts lose more.
 //!
@@ -58,7 +58,7 @@ impl UnloadingSlope for ConstantRestitution {
 /// `K2 = K1 + S K1 alpha_max`: restitution falling with impact speed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ForceDependent {
-    /// `S`, inverse force units.
+    /// `S`, inverse length units.
     pub s: f64,
 }
 
@@ -106,7 +106,7 @@ impl LatchingSpring<ConstantRestitution> {
 }
 
 impl LatchingSpring<ForceDependent> {
-    /// Restitution falling with impact speed; `s` in inverse force units.
+    /// Restitution falling with impact speed; `s` in inverse length units.
     pub fn variable(k1: f64, s: f64) -> Self {
         Self {
             k1,
@@ -196,7 +196,7 @@ impl LawSpec for LatchingSpringSpec {
 pub struct VariableESpec {
     /// Loading stiffness `K1` (force per length).
     pub k1: f64,
-    /// `S` in `K2 = K1 + S F_max` (inverse force units), >= 0; `S = 0` is elastic.
+    /// `S` in `K2 = K1 + S F_max` (inverse length units), >= 0; `S = 0` is elastic.
     pub s: f64,
 }
 
