@@ -249,7 +249,11 @@ struct Grid {
 impl Grid {
     fn new(cell: &LeesEdwardsCell, range: f64, position: &[DVec3]) -> Self {
         let l = cell.length;
-        let dims = [l.x, l.y, l.z].map(|e| ((e / range).floor() as usize).max(1));
+        // Bins at least `range` wide, and no more per edge than a few more than
+        // the cube root of N: a very dilute cell would otherwise ask for more
+        // bins than memory holds (and wider bins are always correct).
+        let most = ((2 * position.len()) as f64).cbrt().ceil() as usize + 3;
+        let dims = [l.x, l.y, l.z].map(|e| ((e / range).floor() as usize).clamp(1, most));
         let [nx, ny, nz] = dims;
         let width = DVec3::new(l.x / nx as f64, l.y / ny as f64, l.z / nz as f64);
         let index = |x: usize, y: usize, z: usize| (z * ny + y) * nx + x;
@@ -352,7 +356,12 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(200))]
+        #![proptest_config(ProptestConfig {
+            cases: 200,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(20261214),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
         #[test]
         fn finds_exactly_the_all_pairs_minimum_image_set(
             edges in (4.0f64..9.0, 4.0f64..9.0, 4.0f64..9.0),

@@ -69,7 +69,14 @@ fn edit() -> impl Strategy<Value = (String, Option<String>)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 300, .. ProptestConfig::default() })]
+    // A fixed seed: CI sees the same cases every run (a failure found once
+    // becomes a regression test below).
+    #![proptest_config(ProptestConfig {
+        cases: 300,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20261214),
+        failure_persistence: None,
+        .. ProptestConfig::default()
+    })]
     #[test]
     fn no_scene_file_makes_prepare_panic(edits in proptest::collection::vec(edit(), 1..5), garble in 0usize..40) {
         let edits: Vec<(&str, Option<&str>)> = edits.iter().map(|(k, v)| (k.as_str(), v.as_deref())).collect();
@@ -88,4 +95,16 @@ proptest! {
             let _ = prepare(scene);
         }
     }
+}
+
+/// Regression: a solids fraction of 1e-300 asked the cell grid for more bins
+/// than `usize` holds (found by the test above on a CI run).
+#[test]
+fn issue_tiny_solids_fraction_does_not_overflow_the_grid() {
+    let text = shearcell_app::check::variant(
+        shearcell_app::runner::DEFAULT_SCENE,
+        &[("system.solids_fraction", Some("1e-300"))],
+    )
+    .unwrap();
+    let _ = prepare(Scene::from_toml(&text).unwrap());
 }
