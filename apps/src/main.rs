@@ -152,7 +152,9 @@ fn dispatch(command: Command) -> Result<()> {
             threads,
         } => {
             set_threads(threads)?;
-            run(scene, out, quiet, checkpoint_every, resume)
+            // Step on a pool thread: the parallel loops then start without a
+            // hand-off from the main thread at every step.
+            rayon::scope(|_| run(scene, out, quiet, checkpoint_every, resume))
         }
         Command::Bench {
             n,
@@ -360,7 +362,7 @@ fn bench(n: Vec<usize>, nu: Vec<f64>, threads: Vec<usize>, json: Option<PathBuf>
     threads.dedup();
     let records = if n.len() == 1 && nu.len() == 1 && threads.len() == 1 {
         set_threads(Some(threads[0]))?;
-        vec![bench::measure(n[0], nu[0], threads[0])?]
+        vec![rayon::scope(|_| bench::measure(n[0], nu[0], threads[0]))?]
     } else {
         eprintln!("{}", bench::header());
         bench::measure_all(&n, &nu, &threads)?
