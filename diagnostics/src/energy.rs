@@ -28,20 +28,23 @@ pub struct EnergySpec {
     pub every: Option<u64>,
 }
 
+/// The per-sample columns, each reported as a mean with its error.
+const RECORDED: [&str; 6] = [
+    "kinetic_energy_density",
+    "potential_energy_density",
+    "shear_work_rate",
+    "dissipation_rate",
+    "collision_rate",
+    "contacts_per_particle",
+];
+
 #[typetag::serde(name = "energy")]
 impl ObserverSpec for EnergySpec {
     fn build(&self, ctx: &ObserverContext) -> Box<dyn Observer> {
         Box::new(EnergyObserver {
             every: self.every.unwrap_or(ctx.sample_every),
             ctx: ctx.clone(),
-            columns: Columns::new([
-                "kinetic_energy_density",
-                "potential_energy_density",
-                "shear_work_rate",
-                "dissipation_rate",
-                "collision_rate",
-                "contacts_per_particle",
-            ]),
+            columns: Columns::new(RECORDED),
             last: None,
             largest_overlap: 0.0,
         })
@@ -115,14 +118,7 @@ impl Observer for EnergyObserver {
             return;
         }
         let c = &self.columns;
-        for name in [
-            "kinetic_energy_density",
-            "potential_energy_density",
-            "shear_work_rate",
-            "dissipation_rate",
-            "collision_rate",
-            "contacts_per_particle",
-        ] {
+        for name in RECORDED {
             r.quantities.insert(name.into(), c.estimate(name));
         }
         let per_particle = self.ctx.volume / self.ctx.particles as f64;

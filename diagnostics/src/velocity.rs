@@ -20,20 +20,23 @@ pub struct VelocitySpec {
     pub every: Option<u64>,
 }
 
+/// The per-sample columns, each reported as a mean with its error.
+const RECORDED: [&str; 6] = [
+    "velocity_sq_x",
+    "velocity_sq_y",
+    "velocity_sq_z",
+    "mean_peculiar_x",
+    "mean_peculiar_y",
+    "mean_peculiar_z",
+];
+
 #[typetag::serde(name = "velocity")]
 impl ObserverSpec for VelocitySpec {
     fn build(&self, ctx: &ObserverContext) -> Box<dyn Observer> {
         Box::new(VelocityObserver {
             every: self.every.unwrap_or(ctx.sample_every),
             ctx: ctx.clone(),
-            columns: Columns::new([
-                "velocity_sq_x",
-                "velocity_sq_y",
-                "velocity_sq_z",
-                "mean_peculiar_x",
-                "mean_peculiar_y",
-                "mean_peculiar_z",
-            ]),
+            columns: Columns::new(RECORDED),
         })
     }
 }
@@ -89,14 +92,7 @@ impl Observer for VelocityObserver {
             c.get("velocity_sq_y"),
             c.get("velocity_sq_z"),
         );
-        for name in [
-            "velocity_sq_x",
-            "velocity_sq_y",
-            "velocity_sq_z",
-            "mean_peculiar_x",
-            "mean_peculiar_y",
-            "mean_peculiar_z",
-        ] {
+        for name in RECORDED {
             r.quantities.insert(name.into(), c.estimate(name));
         }
         let all = [x, y, z];
