@@ -19,8 +19,10 @@ use std::time::Instant;
 pub const CONTACT_TIME: f64 = 0.005;
 /// Restitution of the benchmark scene.
 pub const RESTITUTION: f64 = 0.8;
-/// Untimed steps before timing.
-pub const WARMUP_STEPS: u64 = 2000;
+/// Untimed steps before timing: strain 2 at dt = 1e-4, as the LAMMPS side
+/// (`bench/lammps/run.sh`), so that the lattice has melted and the contact
+/// count has settled.
+pub const WARMUP_STEPS: u64 = 20_000;
 /// Particle-steps timed per record (steps = this / N, at least 1000).
 pub const TIMED_PARTICLE_STEPS: f64 = 1.5e8;
 
