@@ -46,6 +46,15 @@ pub fn positive(key: &str, value: f64) -> Result<f64, ConfigError> {
     }
 }
 
+/// Check that a coefficient of restitution is in (0, 1].
+pub fn restitution(key: &str, value: f64) -> Result<f64, ConfigError> {
+    if value > 0.0 && value <= 1.0 {
+        Ok(value)
+    } else {
+        Err(ConfigError::invalid(key, value, "must be in (0, 1]"))
+    }
+}
+
 /// Check that `value` is finite and not negative.
 pub fn non_negative(key: &str, value: f64) -> Result<f64, ConfigError> {
     if value.is_finite() && value >= 0.0 {

@@ -27,7 +27,7 @@
 
 use serde::{Deserialize, Serialize};
 use shearcell_core::engine::Simulation;
-use shearcell_core::error::{ConfigError, positive};
+use shearcell_core::error::{ConfigError, positive, restitution};
 use shearcell_core::law::{ContactLaw, PairForce, PairState};
 use shearcell_core::law_spec::{LawSpec, Setup};
 use std::f64::consts::FRAC_PI_2;
@@ -179,10 +179,8 @@ pub struct LatchingSpringSpec {
 impl LawSpec for LatchingSpringSpec {
     fn instantiate(&self, setup: Setup) -> Result<Box<dyn Simulation>, ConfigError> {
         let k1 = positive("law.k1", self.k1)?;
-        if !(self.e > 0.0 && self.e <= 1.0) {
-            return Err(ConfigError::invalid("law.e", self.e, "must be in (0, 1]"));
-        }
-        setup.into_engine(LatchingSpring::constant(k1, self.e))
+        let e = restitution("law.e", self.e)?;
+        setup.into_engine(LatchingSpring::constant(k1, e))
     }
 
     fn restitution(&self) -> Option<f64> {

@@ -70,7 +70,7 @@
 
 use serde::{Deserialize, Serialize};
 use shearcell_core::engine::Simulation;
-use shearcell_core::error::{ConfigError, positive};
+use shearcell_core::error::{ConfigError, positive, restitution};
 use shearcell_core::law::{ContactLaw, PairForce, PairState};
 use shearcell_core::law_spec::{LawSpec, Setup};
 use std::f64::consts::PI;
@@ -156,10 +156,8 @@ pub struct SpringDashpotSpec {
 impl LawSpec for SpringDashpotSpec {
     fn instantiate(&self, setup: Setup) -> Result<Box<dyn Simulation>, ConfigError> {
         let t_c = positive("law.contact_time", self.contact_time)?;
-        if !(self.e > 0.0 && self.e <= 1.0) {
-            return Err(ConfigError::invalid("law.e", self.e, "must be in (0, 1]"));
-        }
-        setup.into_engine(SpringDashpot::new(t_c, self.e))
+        let e = restitution("law.e", self.e)?;
+        setup.into_engine(SpringDashpot::new(t_c, e))
     }
 
     fn restitution(&self) -> Option<f64> {
