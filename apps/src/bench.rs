@@ -26,6 +26,19 @@ pub const WARMUP_STEPS: u64 = 20_000;
 /// Particle-steps timed per record (steps = this / N, at least 1000).
 pub const TIMED_PARTICLE_STEPS: f64 = 1.5e8;
 
+/// One configuration to measure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Config {
+    /// Particles.
+    pub n: usize,
+    /// Solids fraction.
+    pub nu: f64,
+    /// Threads.
+    pub threads: usize,
+    /// Neighbour skin in diameters (`None`: the scene default).
+    pub skin: Option<f64>,
+}
+
 /// One measurement.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Record {
@@ -35,6 +48,8 @@ pub struct Record {
     pub nu: f64,
     /// Threads.
     pub threads: usize,
+    /// Neighbour skin in diameters.
+    pub skin: f64,
     /// Timed steps.
     pub steps: u64,
     /// Particle-steps per wall-clock second over the timed steps.
@@ -61,7 +76,7 @@ pub struct Phases {
 }
 
 /// The benchmark scene as TOML.
-pub fn scene_toml(n: usize, nu: f64) -> String {
+pub fn scene_toml(n: usize, nu: f64, skin: Option<f64>) -> String {
     let m_star = 0.5;
     let k1 = m_star * (std::f64::consts::PI * (1.0 + RESTITUTION) / (2.0 * CONTACT_TIME)).powi(2);
     format!(
@@ -82,13 +97,16 @@ steps_per_contact = 50
 warmup_time = 0.0
 production_time = 1.0
 sample_every = 100
-"#
+{}"#,
+        skin.map_or(String::new(), |s| format!("skin = {s}\n"))
     )
 }
 
-/// Measure one (N, nu) on the current rayon pool.
-pub fn measure(n: usize, nu: f64, threads: usize) -> Result<Record> {
-    let scene = Scene::from_toml(&scene_toml(n, nu))?;
+/// Measure one configuration on the current rayon pool.
+pub fn measure(c: Config) -> Result<Record> {
+    let Config { n, nu, threads, .. } = c;
+    let scene = Scene::from_toml(&scene_toml(n, nu, c.skin))?;
+    let skin = scene.run.skin;
     let mut p = prepare(scene)?;
     for _ in 0..WARMUP_STEPS {
         p.sim.step(false);
@@ -113,6 +131,7 @@ pub fn measure(n: usize, nu: f64, threads: usize) -> Result<Record> {
         n,
         nu,
         threads,
+        skin,
         steps,
         particle_steps_per_second: steps as f64 * n as f64 / wall,
         peak_rss_bytes: peak_rss_bytes().unwrap_or(0),
@@ -134,35 +153,35 @@ pub fn peak_rss_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
-/// Run every combination, each in a child process of its own so that its
+/// Run every configuration, each in a child process of its own so that its
 /// peak memory is its own.
-pub fn measure_all(sizes: &[usize], nus: &[f64], threads: &[usize]) -> Result<Vec<Record>> {
+pub fn measure_all(configs: &[Config]) -> Result<Vec<Record>> {
     let exe = std::env::current_exe().context("finding the shearcell executable")?;
     let mut records = Vec::new();
-    for &nu in nus {
-        for &n in sizes {
-            for &t in threads {
-                let tmp = std::env::temp_dir().join(format!(
-                    "shearcell-bench-{}-{n}-{nu}-{t}.json",
-                    std::process::id()
-                ));
-                let status = std::process::Command::new(&exe)
-                    .args(["bench", "--n", &n.to_string(), "--nu", &nu.to_string()])
-                    .args(["--threads", &t.to_string(), "--json"])
-                    .arg(&tmp)
-                    .status()
-                    .context("running a benchmark child")?;
-                if !status.success() {
-                    bail!("benchmark N = {n}, nu = {nu}, threads = {t} failed");
-                }
-                let text = std::fs::read_to_string(&tmp)?;
-                let _ = std::fs::remove_file(&tmp);
-                let mut file: BenchFile = serde_json::from_str(&text)?;
-                let r = file.records.pop().context("empty benchmark record")?;
-                eprintln!("{}", row(&r));
-                records.push(r);
-            }
+    for c in configs {
+        let Config { n, nu, threads, .. } = *c;
+        let tmp = std::env::temp_dir().join(format!(
+            "shearcell-bench-{}-{n}-{nu}-{threads}.json",
+            std::process::id()
+        ));
+        let mut child = std::process::Command::new(&exe);
+        child
+            .args(["bench", "--n", &n.to_string(), "--nu", &nu.to_string()])
+            .args(["--threads", &threads.to_string(), "--json"])
+            .arg(&tmp);
+        if let Some(s) = c.skin {
+            child.args(["--skin", &s.to_string()]);
         }
+        let status = child.status().context("running a benchmark child")?;
+        if !status.success() {
+            bail!("benchmark {c:?} failed");
+        }
+        let text = std::fs::read_to_string(&tmp)?;
+        let _ = std::fs::remove_file(&tmp);
+        let mut file: BenchFile = serde_json::from_str(&text)?;
+        let r = file.records.pop().context("empty benchmark record")?;
+        eprintln!("{}", row(&r));
+        records.push(r);
     }
     Ok(records)
 }
@@ -177,10 +196,11 @@ pub struct BenchFile {
 /// Table header.
 pub fn header() -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>8} {:>14} {:>9} {:>9} {:>9} {:>9} {:>11}",
+        "{:>7} {:>5} {:>7} {:>5} {:>8} {:>14} {:>9} {:>9} {:>9} {:>9} {:>11}",
         "N",
         "nu",
         "threads",
+        "skin",
         "steps",
         "part-steps/s",
         "neigh s",
@@ -194,10 +214,11 @@ pub fn header() -> String {
 /// One table row.
 pub fn row(r: &Record) -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>8} {:>14.4e} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11.0}",
+        "{:>7} {:>5} {:>7} {:>5} {:>8} {:>14.4e} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11.0}",
         r.n,
         r.nu,
         r.threads,
+        r.skin,
         r.steps,
         r.particle_steps_per_second,
         r.seconds.neighbour,

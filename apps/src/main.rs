@@ -93,6 +93,9 @@ enum Command {
         /// Thread counts (default: 1 and all cores).
         #[arg(long, value_delimiter = ',')]
         threads: Vec<usize>,
+        /// Neighbour skins in diameters (default: the scene default, run.skin).
+        #[arg(long, value_delimiter = ',')]
+        skin: Vec<f64>,
         /// Write the records as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -160,8 +163,9 @@ fn dispatch(command: Command) -> Result<()> {
             n,
             nu,
             threads,
+            skin,
             json,
-        } => bench(n, nu, threads, json),
+        } => bench(n, nu, threads, skin, json),
         Command::Check {
             what: CheckWhat::Stability { out, convergence },
         } => check_stability(&out, convergence),
@@ -350,22 +354,47 @@ fn check_stability(out: &std::path::Path, convergence: bool) -> Result<()> {
     Ok(())
 }
 
-fn bench(n: Vec<usize>, nu: Vec<f64>, threads: Vec<usize>, json: Option<PathBuf>) -> Result<()> {
+fn bench(
+    n: Vec<usize>,
+    nu: Vec<f64>,
+    threads: Vec<usize>,
+    skin: Vec<f64>,
+    json: Option<PathBuf>,
+) -> Result<()> {
     use shearcell_app::bench;
     let all = std::thread::available_parallelism().map_or(1, |c| c.get());
-    let threads = if threads.is_empty() {
+    let mut threads = if threads.is_empty() {
         vec![1, all]
     } else {
         threads
     };
-    let mut threads = threads;
     threads.dedup();
-    let records = if n.len() == 1 && nu.len() == 1 && threads.len() == 1 {
-        set_threads(Some(threads[0]))?;
-        vec![rayon::scope(|_| bench::measure(n[0], nu[0], threads[0]))?]
+    let skins: Vec<Option<f64>> = if skin.is_empty() {
+        vec![None]
+    } else {
+        skin.into_iter().map(Some).collect()
+    };
+    let mut configs = Vec::new();
+    for &nu in &nu {
+        for &n in &n {
+            for &skin in &skins {
+                for &threads in &threads {
+                    configs.push(bench::Config {
+                        n,
+                        nu,
+                        threads,
+                        skin,
+                    });
+                }
+            }
+        }
+    }
+    let records = if let [one] = configs[..] {
+        set_threads(Some(one.threads))?;
+        vec![rayon::scope(|_| bench::measure(one))?]
     } else {
         eprintln!("{}", bench::header());
-        bench::measure_all(&n, &nu, &threads)?
+        bench::measure_all(&configs)?
     };
     println!("{}", bench::header());
     for r in &records {

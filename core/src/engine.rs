@@ -1,20 +1,16 @@
 //! The simulation state and the velocity-Verlet step, generic over the law.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{CHUNK, PairScratch, PairTotals, accumulate};
+use crate::forces::{PairScratch, PairTotals, accumulate};
+use crate::integrate;
 use crate::law::ContactLaw;
 use crate::neighbour::{CellTooSmall, VerletList};
 use crate::particles::Particles;
 use crate::thermostat::Thermostat;
-use glam::DVec3;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Reorder particles in memory by position every this many list builds.
 const SORT_EVERY: u64 = 20;
-
-/// Fewest particles for which the per-particle loops run in parallel.
-const PARALLEL_MIN: usize = 4 * CHUNK;
 
 /// Everything that evolves in a run, apart from the law's per-pair history.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -234,61 +230,20 @@ impl<L: ContactLaw> Engine<L> {
         )
     }
 
-    fn kick(&mut self) {
-        let p = &mut self.world.particles;
-        let half = 0.5 * self.dt;
-        let kick = |(v, (f, m)): (&mut DVec3, (&DVec3, &f64))| *v += *f * (half / m);
-        if p.len() >= PARALLEL_MIN {
-            p.velocity
-                .par_iter_mut()
-                .zip(p.force.par_iter().zip(&p.mass))
-                .with_min_len(CHUNK)
-                .for_each(kick);
-        } else {
-            p.velocity
-                .iter_mut()
-                .zip(p.force.iter().zip(&p.mass))
-                .for_each(kick);
-        }
-    }
-
-    /// Move every particle, wrap it into the cell, and track its peculiar
-    /// displacement for the neighbour list.
-    fn drift(&mut self) {
-        let dt = self.dt;
-        let cell = &self.world.cell;
-        let gdot = cell.shear_rate;
-        let p = &mut self.world.particles;
-        let drift = |((r, v), d): ((&mut DVec3, &mut DVec3), &mut DVec3)| {
-            // Peculiar displacement, with the mean flow at the mid-step height.
-            let mut step = *v * dt;
-            step.x -= gdot * (r.y + 0.5 * step.y) * dt;
-            *d += step;
-            let moved = *v * dt;
-            *r += moved;
-            cell.wrap(r, v);
-            (d.length_squared(), moved.length_squared())
-        };
-        let max2 = |a: (f64, f64), b: (f64, f64)| (a.0.max(b.0), a.1.max(b.1));
-        let largest = if p.len() >= PARALLEL_MIN {
-            p.position
-                .par_iter_mut()
-                .zip(p.velocity.par_iter_mut())
-                .zip(self.list.displacement.par_iter_mut())
-                .with_min_len(CHUNK)
-                .map(drift)
-                .reduce(|| (0.0, 0.0), max2)
-        } else {
-            p.position
-                .iter_mut()
-                .zip(p.velocity.iter_mut())
-                .zip(self.list.displacement.iter_mut())
-                .map(drift)
-                .fold((0.0, 0.0), max2)
-        };
-        self.list.largest_displacement_sq = largest.0;
-        self.largest_step_sq = largest.1;
-        self.list.age += dt;
+    /// Kick by `h`, then drift (one pass), and keep the neighbour list's
+    /// displacement bookkeeping.
+    fn kick_drift(&mut self, h: f64) {
+        let w = &mut self.world;
+        let moved = integrate::kick_drift(
+            &mut w.particles,
+            &mut self.list.displacement,
+            &w.cell,
+            h,
+            self.dt,
+        );
+        self.list.largest_displacement_sq = moved.displacement_sq;
+        self.largest_step_sq = moved.step_sq;
+        self.list.age += self.dt;
     }
 }
 
@@ -296,15 +251,19 @@ impl<L: ContactLaw> Simulation for Engine<L> {
     fn step(&mut self, tally: bool) {
         let mut phases = self.profile.unwrap_or_default();
         let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
-        self.kick();
-        // Thermostat after each half kick, so that the drift uses velocities
-        // already held at the target (after the whole step only, the error
-        // under shear is first order in dt).
-        if let Some(t) = &self.thermostat {
-            t.apply(&mut self.world);
-        }
+        let half = 0.5 * self.dt;
+        // The thermostat acts after each half kick, so that the drift uses
+        // velocities already held at the target (after the whole step only,
+        // the error under shear is first order in dt). Without one, the first
+        // half kick and the drift are one pass.
         self.world.cell.advance(self.dt);
-        self.drift();
+        if let Some(t) = &self.thermostat {
+            integrate::kick(&mut self.world.particles, half);
+            t.apply(&mut self.world);
+            self.kick_drift(0.0);
+        } else {
+            self.kick_drift(half);
+        }
         clock.lap(&mut phases.integration);
         if self.list.is_stale(self.world.cell.shear_rate) {
             if self.list.builds.is_multiple_of(SORT_EVERY) {
@@ -319,7 +278,7 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         clock.lap(&mut phases.neighbour);
         self.last = self.forces(tally);
         clock.lap(&mut phases.forces);
-        self.kick();
+        integrate::kick(&mut self.world.particles, half);
         if let Some(t) = &self.thermostat {
             t.apply(&mut self.world);
         }

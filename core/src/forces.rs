@@ -47,6 +47,10 @@ impl PairTotals {
 /// threads, so neither do the sums: a run gives the same bits on 1 or 2 threads.
 pub const CHUNK: usize = 1024;
 
+/// Fewest particles for which the per-particle passes (integration, list
+/// building) run in parallel.
+pub const PARALLEL_MIN: usize = 4 * CHUNK;
+
 /// Reused buffers of the pair loop.
 #[derive(Clone, Debug, Default)]
 pub struct PairScratch {

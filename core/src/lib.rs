@@ -20,6 +20,7 @@ pub mod engine;
 pub mod error;
 pub mod forces;
 pub mod initial;
+pub mod integrate;
 pub mod law;
 pub mod law_spec;
 pub mod neighbour;

@@ -2,13 +2,18 @@
 //! about the shifted Lees-Edwards image rows.
 //!
 //! The list is half (each pair once, `i < j`) and stored as compressed rows:
-//! the partners of `i` are `partner[start[i]..start[i + 1]]`, sorted. Per-pair
-//! contact history lives in a plain vector parallel to `partner` and is carried
-//! over on a rebuild by merging the sorted rows, so no hash map is touched on
-//! the hot path.
+//! the partners of `i` are `partner[start[i]..start[i + 1]]`, in the order the
+//! grid search finds them. Per-pair contact history lives in a plain vector
+//! parallel to `partner` and is carried over on a rebuild by looking each new
+//! partner up in the old row (rows hold a handful of partners), so no hash map
+//! is touched on the hot path. Rows are built in fixed chunks of [`CHUNK`]
+//! particles, in parallel when there are enough; the list does not depend on
+//! the number of threads.
 
 use crate::cell::LeesEdwardsCell;
+use crate::forces::{CHUNK, PARALLEL_MIN};
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// Why a neighbour list cannot be built for a cell.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -33,7 +38,7 @@ pub struct VerletList {
     pub skin: f64,
     /// Row starts, length `n + 1`.
     pub start: Vec<u32>,
-    /// Partners `j > i` of each row, sorted.
+    /// Partners `j > i` of each row.
     pub partner: Vec<u32>,
     /// Peculiar displacement of each particle since the last build.
     pub displacement: Vec<DVec3>,
@@ -107,58 +112,53 @@ impl VerletList {
     }
 
     /// Rebuild from the positions, carrying each surviving pair's history over.
-    pub fn rebuild<H: Copy + Default>(
+    pub fn rebuild<H: Copy + Default + Send + Sync>(
         &mut self,
         cell: &LeesEdwardsCell,
         position: &[DVec3],
         history: &mut Vec<H>,
     ) {
-        let old_start = std::mem::take(&mut self.start);
-        let old_partner = std::mem::take(&mut self.partner);
-        self.build(cell, position);
-        if std::mem::size_of::<H>() != 0 {
-            *history = carry_history(
-                &old_start,
-                &old_partner,
-                history,
-                &self.start,
-                &self.partner,
-            );
+        let grid = Grid::new(cell, self.list_range(), position);
+        let n = position.len();
+        let search = RowSearch {
+            grid: &grid,
+            cell,
+            position,
+            r2_list: self.list_range().powi(2),
+            old: (std::mem::size_of::<H>() != 0 && self.start.len() == n + 1).then_some((
+                &self.start[..],
+                &self.partner[..],
+                &history[..],
+            )),
+        };
+        let chunks: Vec<Rows<H>> = if n >= PARALLEL_MIN {
+            (0..n.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|c| search.rows(c * CHUNK..((c + 1) * CHUNK).min(n)))
+                .collect()
         } else {
-            history.clear();
-            history.resize(self.partner.len(), H::default());
+            vec![search.rows(0..n)]
+        };
+        let pairs = chunks.iter().map(|c| c.partner.len()).sum();
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0u32);
+        let mut partner = Vec::with_capacity(pairs);
+        let mut carried = Vec::with_capacity(pairs);
+        for c in &chunks {
+            let base = partner.len() as u32;
+            start.extend(c.end.iter().map(|e| base + e));
+            partner.extend_from_slice(&c.partner);
+            carried.extend_from_slice(&c.history);
         }
+        carried.resize(pairs, H::default());
+        self.start = start;
+        self.partner = partner;
+        *history = carried;
         self.displacement.clear();
-        self.displacement.resize(position.len(), DVec3::ZERO);
+        self.displacement.resize(n, DVec3::ZERO);
         self.largest_displacement_sq = 0.0;
         self.age = 0.0;
         self.builds += 1;
-    }
-
-    fn build(&mut self, cell: &LeesEdwardsCell, position: &[DVec3]) {
-        let grid = Grid::new(cell, self.list_range(), position);
-        let r2_list = self.list_range().powi(2);
-        let n = position.len();
-        self.start.clear();
-        self.start.reserve(n + 1);
-        self.start.push(0);
-        let mut row: Vec<u32> = Vec::new();
-        for (i, &ri) in position.iter().enumerate() {
-            row.clear();
-            for &c in &grid.stencil[grid.cell_of[i] as usize] {
-                for &j in grid.members(c as usize) {
-                    if (j as usize) > i {
-                        let (d, _) = cell.minimum_image(ri - position[j as usize]);
-                        if d.length_squared() < r2_list {
-                            row.push(j);
-                        }
-                    }
-                }
-            }
-            row.sort_unstable();
-            self.partner.extend_from_slice(&row);
-            self.start.push(self.partner.len() as u32);
-        }
     }
 
     /// Follow a reordering of the particles (`new_of[old]` is the new index):
@@ -211,39 +211,77 @@ impl VerletList {
     }
 }
 
-/// Merge old rows into new ones: a pair present in both keeps its history.
-fn carry_history<H: Copy + Default>(
-    old_start: &[u32],
-    old_partner: &[u32],
-    old: &[H],
-    start: &[u32],
-    partner: &[u32],
-) -> Vec<H> {
-    let mut new = vec![H::default(); partner.len()];
-    if old_start.is_empty() {
-        return new;
-    }
-    for i in 0..start.len() - 1 {
-        let (mut a, a_end) = (old_start[i] as usize, old_start[i + 1] as usize);
-        for k in start[i] as usize..start[i + 1] as usize {
-            while a < a_end && old_partner[a] < partner[k] {
-                a += 1;
-            }
-            if a < a_end && old_partner[a] == partner[k] {
-                new[k] = old[a];
-            }
-        }
-    }
-    new
+/// Rows of a range of particles: where each row ends (counted from the
+/// range's first pair), the partners, and the histories carried over (empty
+/// when there is nothing to carry).
+struct Rows<H> {
+    end: Vec<u32>,
+    partner: Vec<u32>,
+    history: Vec<H>,
 }
 
-/// A uniform grid of bins at least `range` wide, with each bin's stencil of
-/// neighbouring bins (the shifted rows across y = 0 and y = Ly included).
+/// What building rows reads: the grid, the positions and the old list.
+struct RowSearch<'a, H> {
+    grid: &'a Grid,
+    cell: &'a LeesEdwardsCell,
+    position: &'a [DVec3],
+    r2_list: f64,
+    /// Old row starts, partners and histories, when histories are carried.
+    old: Option<(&'a [u32], &'a [u32], &'a [H])>,
+}
+
+impl<H: Copy + Default> RowSearch<'_, H> {
+    fn rows(&self, range: std::ops::Range<usize>) -> Rows<H> {
+        let mut out = Rows {
+            end: Vec::with_capacity(range.len()),
+            partner: Vec::with_capacity(8 * range.len()),
+            history: Vec::new(),
+        };
+        let mut stencil = Stencil::default();
+        for i in range {
+            let ri = self.position[i];
+            let first = out.partner.len();
+            self.grid.stencil(self.grid.cell_of[i], &mut stencil);
+            for &b in &stencil.bins {
+                for &j in self.grid.members(b as usize) {
+                    if j as usize > i {
+                        let (d, _) = self.cell.minimum_image(ri - self.position[j as usize]);
+                        if d.length_squared() < self.r2_list {
+                            out.partner.push(j);
+                        }
+                    }
+                }
+            }
+            if let Some((start, partner, history)) = self.old {
+                let old = start[i] as usize..start[i + 1] as usize;
+                for &j in &out.partner[first..] {
+                    let at = partner[old.clone()].iter().position(|&o| o == j);
+                    out.history
+                        .push(at.map_or_else(H::default, |k| history[old.start + k]));
+                }
+            }
+            out.end.push(out.partner.len() as u32);
+        }
+        out
+    }
+}
+
+/// A uniform grid of bins at least `range` wide; each bin's stencil of
+/// neighbouring bins includes the shifted image rows across y = 0 and y = Ly.
 struct Grid {
     cell_of: Vec<u32>,
     bin_start: Vec<u32>,
     bin_members: Vec<u32>,
-    stencil: Vec<Vec<u32>>,
+    dims: [usize; 3],
+    /// Bins an image row is shifted by, in x.
+    shift: i64,
+}
+
+/// The bins next to one bin (27, or 36 for a row next to a sheared boundary).
+#[derive(Default)]
+struct Stencil {
+    of: Option<u32>,
+    bins: Vec<u32>,
 }
 
 impl Grid {
@@ -256,18 +294,13 @@ impl Grid {
         let dims = [l.x, l.y, l.z].map(|e| ((e / range).floor() as usize).clamp(1, most));
         let [nx, ny, nz] = dims;
         let width = DVec3::new(l.x / nx as f64, l.y / ny as f64, l.z / nz as f64);
-        let index = |x: usize, y: usize, z: usize| (z * ny + y) * nx + x;
         let bins = nx * ny * nz;
 
         let cell_of: Vec<u32> = position
             .iter()
             .map(|r| {
                 let b = |v: f64, w: f64, n: usize| ((v / w) as usize).min(n - 1);
-                index(
-                    b(r.x, width.x, nx),
-                    b(r.y, width.y, ny),
-                    b(r.z, width.z, nz),
-                ) as u32
+                ((b(r.z, width.z, nz) * ny + b(r.y, width.y, ny)) * nx + b(r.x, width.x, nx)) as u32
             })
             .collect();
         let mut bin_start = vec![0u32; bins + 1];
@@ -283,52 +316,57 @@ impl Grid {
             bin_members[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
         }
-
-        // Bins an image row is shifted by, in x.
-        let shift = (cell.offset / width.x).floor() as i64;
-        let wrap = |v: i64, n: usize| v.rem_euclid(n as i64) as usize;
-        let mut stencil = Vec::with_capacity(bins);
-        for z in 0..nz {
-            for y in 0..ny {
-                for x in 0..nx {
-                    let mut s = Vec::with_capacity(45);
-                    for dy in -1i64..=1 {
-                        let yy = y as i64 + dy;
-                        // Row above the top (image above, shifted by +offset): partners sit
-                        // near x - offset. Row below the bottom: near x + offset.
-                        let (centre, xs) = if yy >= ny as i64 {
-                            (x as i64 - shift, -2i64..=1)
-                        } else if yy < 0 {
-                            (x as i64 + shift, -1i64..=2)
-                        } else {
-                            (x as i64, -1i64..=1)
-                        };
-                        for dx in xs {
-                            for dz in -1i64..=1 {
-                                s.push(index(
-                                    wrap(centre + dx, nx),
-                                    wrap(yy, ny),
-                                    wrap(z as i64 + dz, nz),
-                                ) as u32);
-                            }
-                        }
-                    }
-                    s.sort_unstable();
-                    s.dedup();
-                    stencil.push(s);
-                }
-            }
-        }
         Self {
             cell_of,
             bin_start,
             bin_members,
-            stencil,
+            dims,
+            shift: (cell.offset / width.x).floor() as i64,
         }
     }
 
     fn members(&self, bin: usize) -> &[u32] {
         &self.bin_members[self.bin_start[bin] as usize..self.bin_start[bin + 1] as usize]
+    }
+
+    /// Fill `s` with the stencil of `bin` (kept if `s` already holds it).
+    fn stencil(&self, bin: u32, s: &mut Stencil) {
+        if s.of == Some(bin) {
+            return;
+        }
+        let [nx, ny, nz] = self.dims;
+        let b = bin as usize;
+        let (x, y, z) = (
+            (b % nx) as i64,
+            ((b / nx) % ny) as i64,
+            (b / (nx * ny)) as i64,
+        );
+        let wrap = |v: i64, n: usize| v.rem_euclid(n as i64) as usize;
+        s.of = Some(bin);
+        s.bins.clear();
+        for dz in -1i64..=1 {
+            for dy in -1i64..=1 {
+                let yy = y + dy;
+                // Row above the top (image above, shifted by +offset): partners sit
+                // near x - offset. Row below the bottom: near x + offset.
+                let (centre, xs) = if yy >= ny as i64 {
+                    (x - self.shift, -2i64..=1)
+                } else if yy < 0 {
+                    (x + self.shift, -1i64..=2)
+                } else {
+                    (x, -1i64..=1)
+                };
+                for dx in xs {
+                    let at = (wrap(z + dz, nz) * ny + wrap(yy, ny)) * nx + wrap(centre + dx, nx);
+                    s.bins.push(at as u32);
+                }
+            }
+        }
+        // Few bins per edge: the same bin can be reached twice.
+        if nx < 4 || ny < 3 || nz < 3 {
+            s.bins.sort_unstable();
+            s.bins.dedup();
+        }
     }
 }
 
@@ -349,10 +387,35 @@ mod tests {
         out
     }
 
+    /// The listed pairs, sorted.
     fn listed(list: &VerletList, n: usize) -> Vec<(u32, u32)> {
-        (0..n)
+        let mut pairs: Vec<(u32, u32)> = (0..n)
             .flat_map(|i| list.partners(i).iter().map(move |&j| (i as u32, j)))
-            .collect()
+            .collect();
+        pairs.sort_unstable();
+        pairs
+    }
+
+    /// Each listed pair with its history, sorted by pair.
+    fn with_history<H: Copy>(list: &VerletList, hist: &[H], n: usize) -> Vec<((u32, u32), H)> {
+        let mut out: Vec<((u32, u32), H)> = (0..n)
+            .flat_map(|i| {
+                let row = list.start[i] as usize..list.start[i + 1] as usize;
+                row.map(move |k| ((i as u32, list.partner[k]), hist[k]))
+            })
+            .collect();
+        out.sort_unstable_by_key(|&(p, _)| p);
+        out
+    }
+
+    /// Set the history of pair `(i, j)`.
+    fn set<H>(list: &VerletList, hist: &mut [H], (i, j): (u32, u32), h: H) {
+        let row = list.start[i as usize] as usize..list.start[i as usize + 1] as usize;
+        let k = row
+            .clone()
+            .find(|&k| list.partner[k] == j)
+            .expect("pair listed");
+        hist[k] = h;
     }
 
     proptest! {
@@ -398,21 +461,24 @@ mod tests {
     fn history_survives_a_rebuild_for_pairs_still_listed() {
         let (cell, pos, mut list, mut hist) = three_in_contact();
         assert_eq!(listed(&list, 3), vec![(0, 1), (0, 2), (1, 2)]);
-        hist.copy_from_slice(&[10, 20, 30]);
+        for (pair, h) in [((0, 1), 10), ((0, 2), 20), ((1, 2), 30)] {
+            set(&list, &mut hist, pair, h);
+        }
         // Particle 2 moves away from both: pairs (0,2), (1,2) leave the list.
         let moved = vec![pos[0], pos[1], DVec3::new(4.0, 4.0, 4.0)];
         list.rebuild(&cell, &moved, &mut hist);
-        assert_eq!(listed(&list, 3), vec![(0, 1)]);
-        assert_eq!(hist, vec![10]);
+        assert_eq!(with_history(&list, &hist, 3), vec![((0, 1), 10)]);
         // It comes back: the pair starts with fresh history.
         list.rebuild(&cell, &pos, &mut hist);
-        assert_eq!(hist, vec![10, 0, 0]);
+        let back = with_history(&list, &hist, 3);
+        assert_eq!(back, vec![((0, 1), 10), ((0, 2), 0), ((1, 2), 0)]);
     }
 
     #[test]
     fn history_follows_a_renumbering() {
         let (cell, pos, mut list, mut hist) = three_in_contact();
-        hist.copy_from_slice(&[10, 0, 30]); // pairs (0,1), (0,2), (1,2)
+        set(&list, &mut hist, (0, 1), 10);
+        set(&list, &mut hist, (1, 2), 30);
         // New order: old 2, old 0, old 1.
         let order = [2u32, 0, 1];
         let mut new_of = [0u32; 3];
@@ -423,8 +489,38 @@ mod tests {
         let moved: Vec<DVec3> = order.iter().map(|&o| pos[o as usize]).collect();
         list.rebuild(&cell, &moved, &mut hist);
         // Old (0,1) is new (1,2); old (1,2) is new (0,2); old (0,2) is new (0,1).
-        assert_eq!(listed(&list, 3), vec![(0, 1), (0, 2), (1, 2)]);
-        assert_eq!(hist, vec![0, 30, 10]);
+        let expect = vec![((0, 1), 0), ((0, 2), 30), ((1, 2), 10)];
+        assert_eq!(with_history(&list, &hist, 3), expect);
+    }
+
+    #[test]
+    fn chunked_parallel_build_lists_every_pair_and_carries_every_history() {
+        // Enough particles for the parallel path, in a sheared cell.
+        let n = 3 * PARALLEL_MIN + 11;
+        let edge = (n as f64 / 0.5).cbrt();
+        let mut cell = LeesEdwardsCell::new(DVec3::splat(edge), 1.0);
+        cell.offset = 0.37 * edge;
+        let pos: Vec<DVec3> = (0..n)
+            .map(|i| {
+                let t = i as f64;
+                DVec3::new(
+                    (t * 0.618).fract(),
+                    (t * 0.414).fract(),
+                    (t * 0.732).fract(),
+                ) * edge
+            })
+            .collect();
+        let mut list = VerletList::new(1.0, 0.2);
+        let mut hist: Vec<u64> = Vec::new();
+        list.rebuild(&cell, &pos, &mut hist);
+        assert_eq!(listed(&list, n), all_pairs(&cell, &pos, list.list_range()));
+        // Label every pair; a rebuild from the same positions keeps every label.
+        for (k, h) in hist.iter_mut().enumerate() {
+            *h = 1 + k as u64;
+        }
+        let before = with_history(&list, &hist, n);
+        list.rebuild(&cell, &pos, &mut hist);
+        assert_eq!(with_history(&list, &hist, n), before);
     }
 
     #[test]

@@ -1,0 +1,221 @@
+//! The velocity-Verlet updates of the particle columns: the half kick
+//! `v += f h / m`, and the first half kick fused with the drift
+//! `r += v dt` (with the Lees-Edwards wrap), so that a step reads and writes
+//! the columns in two passes, not three.
+//!
+//! Both run over fixed chunks of [`CHUNK`] particles, in parallel when there
+//! are enough of them; the per-particle arithmetic does not depend on the
+//! chunking, so neither do the results.
+
+use crate::cell::LeesEdwardsCell;
+use crate::forces::{CHUNK, PARALLEL_MIN};
+use crate::particles::Particles;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Largest squared movements of a drift.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Moved {
+    /// Largest squared peculiar displacement since the neighbour list was built.
+    pub displacement_sq: f64,
+    /// Largest squared distance moved in this step.
+    pub step_sq: f64,
+}
+
+impl Moved {
+    fn max(self, o: Moved) -> Moved {
+        Moved {
+            displacement_sq: larger(self.displacement_sq, o.displacement_sq),
+            step_sq: larger(self.step_sq, o.step_sq),
+        }
+    }
+}
+
+/// `a.max(b)` without the NaN handling of `f64::max` (a NaN is caught by the
+/// run's non-finite guard, not here).
+#[inline(always)]
+fn larger(a: f64, b: f64) -> f64 {
+    if b > a { b } else { a }
+}
+
+/// Half kick: `v_i += f_i h / m_i` for every particle.
+pub fn kick(p: &mut Particles, h: f64) {
+    let rows = |(v, (f, m)): (&mut [DVec3], (&[DVec3], &[f64]))| kick_rows(v, f, m, h);
+    if p.len() >= PARALLEL_MIN {
+        p.velocity
+            .par_chunks_mut(CHUNK)
+            .zip(p.force.par_chunks(CHUNK).zip(p.mass.par_chunks(CHUNK)))
+            .for_each(rows);
+    } else {
+        rows((&mut p.velocity, (&p.force, &p.mass)));
+    }
+}
+
+#[inline(always)]
+fn kick_rows(v: &mut [DVec3], f: &[DVec3], m: &[f64], h: f64) {
+    let n = v.len();
+    let (f, m) = (&f[..n], &m[..n]);
+    for i in 0..n {
+        v[i] += f[i] * (h / m[i]);
+    }
+}
+
+/// Kick by `h` (zero for none), then drift every particle by `dt`, wrap it
+/// into the cell and add its peculiar displacement to `displacement`.
+///
+/// The peculiar displacement takes the mean flow at the mid-step height,
+/// `dr_x - shear_rate (y + dy/2) dt`.
+pub fn kick_drift(
+    p: &mut Particles,
+    displacement: &mut [DVec3],
+    cell: &LeesEdwardsCell,
+    h: f64,
+    dt: f64,
+) -> Moved {
+    let Particles {
+        position,
+        velocity,
+        force,
+        mass,
+        ..
+    } = p;
+    let rows = |((r, v), (d, (f, m))): RowsMut<'_>| kick_drift_rows(r, v, d, f, m, cell, h, dt);
+    if position.len() >= PARALLEL_MIN {
+        position
+            .par_chunks_mut(CHUNK)
+            .zip(velocity.par_chunks_mut(CHUNK))
+            .zip(
+                displacement
+                    .par_chunks_mut(CHUNK)
+                    .zip(force.par_chunks(CHUNK).zip(mass.par_chunks(CHUNK))),
+            )
+            .map(rows)
+            .reduce(Moved::default, Moved::max)
+    } else {
+        rows(((position, velocity), (displacement, (force, mass))))
+    }
+}
+
+/// The columns of one chunk: position, velocity, displacement, force, mass.
+type RowsMut<'a> = (
+    (&'a mut [DVec3], &'a mut [DVec3]),
+    (&'a mut [DVec3], (&'a [DVec3], &'a [f64])),
+);
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn kick_drift_rows(
+    r: &mut [DVec3],
+    v: &mut [DVec3],
+    d: &mut [DVec3],
+    f: &[DVec3],
+    m: &[f64],
+    cell: &LeesEdwardsCell,
+    h: f64,
+    dt: f64,
+) -> Moved {
+    let n = r.len();
+    let (v, d, f, m) = (&mut v[..n], &mut d[..n], &f[..n], &m[..n]);
+    let flow = cell.shear_rate * dt;
+    let length = cell.length;
+    let mut moved = Moved::default();
+    for i in 0..n {
+        let vi = v[i] + f[i] * (h / m[i]);
+        let ri = r[i];
+        let step = vi * dt;
+        let mut peculiar = step;
+        peculiar.x -= flow * (ri.y + 0.5 * step.y);
+        let di = d[i] + peculiar;
+        let moved_to = ri + step;
+        r[i] = moved_to;
+        v[i] = vi;
+        d[i] = di;
+        if !(moved_to.cmpge(DVec3::ZERO) & moved_to.cmplt(length)).all() {
+            wrap(cell, &mut r[i], &mut v[i]);
+        }
+        moved.displacement_sq = larger(moved.displacement_sq, di.length_squared());
+        moved.step_sq = larger(moved.step_sq, step.length_squared());
+    }
+    moved
+}
+
+/// The rare path of the drift, kept out of the loop so that its registers
+/// stay free.
+#[cold]
+#[inline(never)]
+fn wrap(cell: &LeesEdwardsCell, r: &mut DVec3, v: &mut DVec3) {
+    cell.wrap(r, v);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Spheres with distinct masses, forces and velocities, some about to
+    /// leave the cell through each face.
+    fn spheres(n: usize, cell: &LeesEdwardsCell) -> Particles {
+        let mut p = Particles::uniform(n, 1.0, 1.0);
+        for i in 0..n {
+            let t = i as f64;
+            let u = DVec3::new((t * 0.37).fract(), (t * 0.61).fract(), (t * 0.83).fract());
+            p.position[i] = u * cell.length;
+            p.velocity[i] = DVec3::new((t * 1.3).sin(), (t * 1.7).cos(), (t * 0.7).sin()) * 40.0;
+            p.force[i] = DVec3::new((t * 2.1).cos(), (t * 0.3).sin(), (t * 1.1).cos()) * 100.0;
+            p.mass[i] = 1.0 + (t * 0.13).fract();
+        }
+        p
+    }
+
+    /// The textbook update, one particle at a time.
+    fn by_hand(p: &mut Particles, d: &mut [DVec3], cell: &LeesEdwardsCell, h: f64, dt: f64) {
+        for i in 0..p.len() {
+            p.velocity[i] += p.force[i] * h / p.mass[i];
+            let (r, v) = (p.position[i], p.velocity[i]);
+            d[i] += v * dt - DVec3::X * cell.shear_rate * (r.y + 0.5 * v.y * dt) * dt;
+            p.position[i] += v * dt;
+            let (mut r, mut v) = (p.position[i], p.velocity[i]);
+            cell.wrap(&mut r, &mut v);
+            (p.position[i], p.velocity[i]) = (r, v);
+        }
+    }
+
+    #[test]
+    fn fused_pass_equals_kick_then_drift_serial_and_parallel() {
+        let mut cell = LeesEdwardsCell::new(DVec3::new(30.0, 20.0, 25.0), 2.0);
+        cell.offset = 7.3;
+        for n in [100, 3 * PARALLEL_MIN + 17] {
+            let mut fused = spheres(n, &cell);
+            let mut plain = fused.clone();
+            let mut d_fused = vec![DVec3::splat(0.01); n];
+            let mut d_plain = d_fused.clone();
+            let moved = kick_drift(&mut fused, &mut d_fused, &cell, 0.05, 0.1);
+            by_hand(&mut plain, &mut d_plain, &cell, 0.05, 0.1);
+            for i in 0..n {
+                assert!((fused.position[i] - plain.position[i]).length() < 1e-12);
+                assert!((fused.velocity[i] - plain.velocity[i]).length() < 1e-12);
+                assert!((d_fused[i] - d_plain[i]).length() < 1e-12);
+            }
+            let inside = |r: &DVec3| r.cmpge(DVec3::ZERO).all() && r.cmplt(cell.length).all();
+            assert!(fused.position.iter().all(inside));
+            let most = d_plain
+                .iter()
+                .map(|d| d.length_squared())
+                .fold(0.0, f64::max);
+            assert_eq!(moved.displacement_sq, most);
+        }
+    }
+
+    #[test]
+    fn kick_adds_force_over_mass() {
+        let cell = LeesEdwardsCell::new(DVec3::splat(10.0), 0.0);
+        for n in [10, PARALLEL_MIN + 5] {
+            let mut p = spheres(n, &cell);
+            let before = p.velocity.clone();
+            kick(&mut p, 0.25);
+            for i in 0..n {
+                let expect = before[i] + p.force[i] * 0.25 / p.mass[i];
+                assert!((p.velocity[i] - expect).length() < 1e-12);
+            }
+        }
+    }
+}
