@@ -45,28 +45,23 @@ impl LeesEdwardsCell {
         self.offset = wrap_into(self.offset + self.image_velocity() * dt, self.length.x);
     }
 
-    /// Minimum image of a separation `d = r_i - r_j` of two particles in the cell.
-    ///
-    /// Wraps y first (shifting x by the offset when it wraps), then x, then z.
-    /// Returns the separation and the image row `n_s` of `j` that it refers to
-    /// (`+1` above, `-1` below, `0` the same row): the relative velocity of the
-    /// pair is `v_i - v_j - n_s * shear_rate * Ly * e_x`.
+    /// Minimum image of a separation `d = r_i - r_j` of two particles in the
+    /// cell: see [`Images::minimum_image`].
     #[inline(always)]
-    pub fn minimum_image(&self, mut d: DVec3) -> (DVec3, f64) {
-        let l = self.length;
-        let mut row = 0.0;
-        if d.y > 0.5 * l.y {
-            d.y -= l.y;
-            d.x -= self.offset;
-            row = 1.0;
-        } else if d.y < -0.5 * l.y {
-            d.y += l.y;
-            d.x += self.offset;
-            row = -1.0;
+    pub fn minimum_image(&self, d: DVec3) -> (DVec3, f64) {
+        self.images().minimum_image(d)
+    }
+
+    /// The geometry the minimum image needs, as a plain value: a pair loop
+    /// that copies it keeps it in registers instead of re-reading the cell
+    /// after every store.
+    #[inline(always)]
+    pub fn images(&self) -> Images {
+        Images {
+            length: self.length,
+            half: 0.5 * self.length,
+            offset: self.offset,
         }
-        d.x = nearest(d.x, l.x);
-        d.z = nearest(d.z, l.z);
-        (d, row)
     }
 
     /// Bring a particle that left the cell back in, applying the Lees-Edwards
@@ -95,12 +90,45 @@ impl LeesEdwardsCell {
     }
 }
 
+/// Edge lengths, half lengths and the image offset of a [`LeesEdwardsCell`].
+#[derive(Clone, Copy, Debug)]
+pub struct Images {
+    length: DVec3,
+    half: DVec3,
+    offset: f64,
+}
+
+impl Images {
+    /// Minimum image of a separation `d = r_i - r_j` of two particles in the cell.
+    ///
+    /// Wraps y first (shifting x by the offset when it wraps), then x, then z.
+    /// Returns the separation and the image row `n_s` of `j` that it refers to
+    /// (`+1` above, `-1` below, `0` the same row): the relative velocity of the
+    /// pair is `v_i - v_j - n_s * shear_rate * Ly * e_x`.
+    #[inline(always)]
+    pub fn minimum_image(&self, mut d: DVec3) -> (DVec3, f64) {
+        let (l, half) = (self.length, self.half);
+        let mut row = 0.0;
+        if d.y > half.y {
+            d.y -= l.y;
+            d.x -= self.offset;
+            row = 1.0;
+        } else if d.y < -half.y {
+            d.y += l.y;
+            d.x += self.offset;
+            row = -1.0;
+        }
+        d.x = nearest(d.x, l.x, half.x);
+        d.z = nearest(d.z, l.z, half.z);
+        (d, row)
+    }
+}
+
 /// The image of `d` nearest zero, for `|d| < 2 l` (what separations of two
 /// points in the cell, shifted by at most one offset, can be). Branches, not
 /// `round`, which is a library call on baseline x86-64.
 #[inline(always)]
-fn nearest(mut d: f64, l: f64) -> f64 {
-    let half = 0.5 * l;
+fn nearest(mut d: f64, l: f64, half: f64) -> f64 {
     if d > half {
         d -= l;
         if d > half {
@@ -178,7 +206,8 @@ mod tests {
             let l = 5.0;
             let expect = d - l * (d / l).round();
             assert!(
-                (nearest(d, l) - expect).abs() < 1e-12 || (nearest(d, l).abs() - 2.5).abs() < 1e-12,
+                (nearest(d, l, 0.5 * l) - expect).abs() < 1e-12
+                    || (nearest(d, l, 0.5 * l).abs() - 2.5).abs() < 1e-12,
                 "{d}"
             );
         }

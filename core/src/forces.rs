@@ -158,6 +158,7 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
     let first_pair = list.start[base] as usize;
     let mut totals = PairTotals::default();
     let jump = cell.image_velocity();
+    let images = cell.images();
     for i in base..end {
         let (ri, vi, mi, ai) = (position[i], velocity[i], mass[i], radius[i]);
         let mut fi = DVec3::ZERO;
@@ -167,7 +168,7 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
             let j = j as usize;
             let sum_radii = ai + radius[j];
             let range = law.range(sum_radii);
-            let (d, image_row) = cell.minimum_image(ri - position[j]);
+            let (d, image_row) = images.minimum_image(ri - position[j]);
             let r2 = d.length_squared();
             if r2 >= range * range {
                 *h = L::History::default();

@@ -238,6 +238,7 @@ impl<H: Copy + Default> RowSearch<'_, H> {
             history: Vec::new(),
         };
         let mut stencil = Stencil::default();
+        let images = self.cell.images();
         for i in range {
             let ri = self.position[i];
             let first = out.partner.len();
@@ -245,7 +246,7 @@ impl<H: Copy + Default> RowSearch<'_, H> {
             for &b in &stencil.bins {
                 for &j in self.grid.members(b as usize) {
                     if j as usize > i {
-                        let (d, _) = self.cell.minimum_image(ri - self.position[j as usize]);
+                        let (d, _) = images.minimum_image(ri - self.position[j as usize]);
                         if d.length_squared() < self.r2_list {
                             out.partner.push(j);
                         }
