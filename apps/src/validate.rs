@@ -854,6 +854,7 @@ fn restart(reference: &Prepared, start: &World, dt: f64) -> Result<Box<dyn Simul
         steps_per_contact: run.steps_per_contact,
         allow_coarse_dt: run.allow_coarse_dt,
         skin: run.skin * reference.context.diameter,
+        inner_skin: run.inner_skin() * reference.context.diameter,
         thermostat: reference.scene.thermostat.clone(),
         reduced_mass: 0.5 * reference.context.mass,
         // Read only for a law's contact time; the Hoover law has none.

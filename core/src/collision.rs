@@ -27,7 +27,8 @@ pub fn head_on<L: ContactLaw>(law: L, v0: f64, dt: f64) -> Collision {
         DVec3::new(-0.5 * v0, 0.0, 0.0),
     ];
     let world = World::new(particles, LeesEdwardsCell::new(DVec3::splat(10.0), 0.0));
-    let mut engine = Engine::new(law, world, dt, 0.2, None).expect("a 10^3 cell fits two spheres");
+    let mut engine =
+        Engine::new(law, world, dt, (0.2, 0.2), None).expect("a 10^3 cell fits two spheres");
     let (mut force_steps, mut max_overlap) = (0u64, 0.0f64);
     let limit = (100.0 / (v0 * dt)) as u64;
     for _ in 0..limit {

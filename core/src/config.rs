@@ -164,9 +164,14 @@ pub struct RunSettings {
     /// Observe every this many steps (default 20).
     #[serde(default = "default_sample_every")]
     pub sample_every: u64,
-    /// Neighbour-list skin in diameters (default 0.15).
+    /// Neighbour-list skin in diameters (default 0.3).
     #[serde(default = "default_skin")]
     pub skin: f64,
+    /// Skin of the inner list of pairs near contact, filtered from the
+    /// neighbour list, in diameters (default 0.05, or `skin` if smaller;
+    /// equal to `skin` for one list).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inner_skin: Option<f64>,
     /// Stop the run when two spheres overlap by more than this many diameters
     /// (default 0.1 for contact laws; off for potentials unless given).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -184,7 +189,14 @@ fn default_sample_every() -> u64 {
     20
 }
 fn default_skin() -> f64 {
-    0.15
+    0.3
+}
+
+impl RunSettings {
+    /// The inner list's skin in diameters: `inner_skin`, or 0.05 (at most `skin`).
+    pub fn inner_skin(&self) -> f64 {
+        self.inner_skin.unwrap_or(self.skin.min(0.05))
+    }
 }
 
 impl RunSettings {

@@ -57,8 +57,16 @@ impl World {
 /// A running simulation, seen without its law's type: one virtual call per
 /// step, never per pair.
 pub trait Simulation: Send {
-    /// Take one step; tally pair sums when `tally` is set.
+    /// Take one step; tally pair sums when `tally` is set. Afterwards the
+    /// velocities are those of the full step.
     fn step(&mut self, tally: bool);
+    /// Take one step nobody looks at: no tally, and its last half kick is left
+    /// pending, to be fused into the first half kick of the next step (one pass
+    /// over the particles instead of two). Until then `world()` shows
+    /// velocities half a kick behind, `v - f dt / 2m`; positions are exact.
+    /// [`step`](Self::step), [`world_mut`](Self::world_mut) and a saved state
+    /// all account for it.
+    fn step_unobserved(&mut self);
     /// The state.
     fn world(&self) -> &World;
     /// The state, to change from outside (tests, tools). Forces and the
@@ -78,8 +86,8 @@ pub trait Simulation: Send {
     fn contact_time(&self) -> Option<f64>;
     /// Largest distance any particle moved in the last step.
     fn largest_step(&self) -> f64;
-    /// Neighbour-list skin (length units).
-    fn skin(&self) -> f64;
+    /// Skin of the list the pair loop reads, the inner one (length units).
+    fn inner_skin(&self) -> f64;
     /// Start (or stop) timing the phases of each step.
     fn set_profiling(&mut self, on: bool);
     /// Seconds spent in each phase since profiling started.
@@ -126,6 +134,9 @@ struct EngineState<H> {
     world: World,
     list: VerletList,
     history: Vec<H>,
+    /// The last half kick is still to be applied.
+    #[serde(default)]
+    kick_pending: bool,
 }
 
 /// A world stepped with law `L`.
@@ -142,21 +153,24 @@ pub struct Engine<L: ContactLaw> {
     largest_step_sq: f64,
     profile: Option<PhaseSeconds>,
     good: Option<EngineState<L::History>>,
+    /// The last step's second half kick is still to be applied.
+    kick_pending: bool,
 }
 
 impl<L: ContactLaw> Engine<L> {
     /// Set up the neighbour list and the first forces.
     ///
-    /// `skin` is the extra neighbour-list distance beyond the law's range.
+    /// `skins` are the extra distances beyond the law's range of the
+    /// neighbour list and of the inner list of pairs near contact.
     pub fn new(
         law: L,
         world: World,
         dt: f64,
-        skin: f64,
+        skins: (f64, f64),
         thermostat: Option<Thermostat>,
     ) -> Result<Self, CellTooSmall> {
         let max_sum_radii = 2.0 * world.particles.radius.iter().copied().fold(0.0, f64::max);
-        let list = VerletList::new(law.range(max_sum_radii), skin);
+        let list = VerletList::new(law.range(max_sum_radii), skins.0, skins.1);
         list.check_fits(&world.cell)?;
         let mut engine = Self {
             law,
@@ -171,6 +185,7 @@ impl<L: ContactLaw> Engine<L> {
             largest_step_sq: 0.0,
             profile: None,
             good: None,
+            kick_pending: false,
         };
         engine.list.rebuild(
             &engine.world.cell,
@@ -209,6 +224,7 @@ impl<L: ContactLaw> Engine<L> {
             world: self.world.clone(),
             list: self.list.clone(),
             history: self.history.clone(),
+            kick_pending: self.kick_pending,
         }
     }
 
@@ -245,10 +261,10 @@ impl<L: ContactLaw> Engine<L> {
         self.largest_step_sq = moved.step_sq;
         self.list.age += self.dt;
     }
-}
 
-impl<L: ContactLaw> Simulation for Engine<L> {
-    fn step(&mut self, tally: bool) {
+    /// One velocity-Verlet step; the second half kick is left pending unless
+    /// `sync` (or a thermostat, which needs full-step velocities).
+    fn advance(&mut self, tally: bool, sync: bool) {
         let mut phases = self.profile.unwrap_or_default();
         let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
         let half = 0.5 * self.dt;
@@ -262,25 +278,35 @@ impl<L: ContactLaw> Simulation for Engine<L> {
             t.apply(&mut self.world);
             self.kick_drift(0.0);
         } else {
-            self.kick_drift(half);
+            // A pending half kick of the last step and this step's first one.
+            let kick = if self.kick_pending { self.dt } else { half };
+            self.kick_drift(kick);
         }
+        self.kick_pending = false;
         clock.lap(&mut phases.integration);
-        if self.list.is_stale(self.world.cell.shear_rate) {
-            if self.list.builds.is_multiple_of(SORT_EVERY) {
+        let shear_rate = self.world.cell.shear_rate;
+        if self.list.is_stale(shear_rate) {
+            let grid = self.list.needs_grid(shear_rate);
+            if grid && self.list.builds.is_multiple_of(SORT_EVERY) {
                 self.sort_in_space();
             }
-            self.list.rebuild(
-                &self.world.cell,
-                &self.world.particles.position,
-                &mut self.history,
-            );
+            let (cell, position) = (&self.world.cell, &self.world.particles.position);
+            if grid {
+                self.list.rebuild(cell, position, &mut self.history);
+            } else {
+                self.list.rebuild_inner(cell, position, &mut self.history);
+            }
         }
         clock.lap(&mut phases.neighbour);
         self.last = self.forces(tally);
         clock.lap(&mut phases.forces);
-        integrate::kick(&mut self.world.particles, half);
         if let Some(t) = &self.thermostat {
+            integrate::kick(&mut self.world.particles, half);
             t.apply(&mut self.world);
+        } else if sync {
+            integrate::kick(&mut self.world.particles, half);
+        } else {
+            self.kick_pending = true;
         }
         clock.lap(&mut phases.integration);
         if self.profile.is_some() {
@@ -293,11 +319,30 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         w.collisions += self.last.new_contacts;
     }
 
+    /// Apply a pending half kick, so that the velocities are at the full step.
+    fn finish_kick(&mut self) {
+        if self.kick_pending {
+            integrate::kick(&mut self.world.particles, 0.5 * self.dt);
+            self.kick_pending = false;
+        }
+    }
+}
+
+impl<L: ContactLaw> Simulation for Engine<L> {
+    fn step(&mut self, tally: bool) {
+        self.advance(tally, true);
+    }
+
+    fn step_unobserved(&mut self) {
+        self.advance(false, false);
+    }
+
     fn world(&self) -> &World {
         &self.world
     }
 
     fn world_mut(&mut self) -> &mut World {
+        self.finish_kick();
         self.list.invalidate();
         &mut self.world
     }
@@ -330,8 +375,8 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         self.largest_step_sq.sqrt()
     }
 
-    fn skin(&self) -> f64 {
-        self.list.skin
+    fn inner_skin(&self) -> f64 {
+        self.list.inner_skin
     }
 
     fn set_profiling(&mut self, on: bool) {
@@ -367,6 +412,7 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         self.world = s.world;
         self.list = s.list;
         self.history = s.history;
+        self.kick_pending = s.kick_pending;
         Ok(())
     }
 

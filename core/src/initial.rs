@@ -118,7 +118,7 @@ fn remove_overlaps(
 ) -> Result<(), ConfigError> {
     // A static cell: positions wrap without shear bookkeeping.
     let still = LeesEdwardsCell::new(cell.length, 0.0);
-    let mut list = VerletList::new(diameter, 0.1 * diameter);
+    let mut list = VerletList::new(diameter, 0.1 * diameter, 0.1 * diameter);
     list.check_fits(&still)
         .map_err(|e| ConfigError::Unrunnable(format!("initial state: {e}")))?;
     let mut none: Vec<()> = Vec::new();

@@ -37,6 +37,8 @@ pub struct Setup {
     pub allow_coarse_dt: bool,
     /// Neighbour-list skin (length units).
     pub skin: f64,
+    /// Skin of the inner list of pairs near contact (length units).
+    pub inner_skin: f64,
     /// Thermostat, if any.
     pub thermostat: Option<Thermostat>,
     /// Reduced mass of a pair of spheres.
@@ -53,8 +55,14 @@ impl Setup {
     pub fn into_engine<L: ContactLaw>(self, law: L) -> Result<Box<dyn Simulation>, ConfigError> {
         let t_c = law.contact_time(self.reduced_mass, self.max_approach_speed);
         let dt = choose_dt(self.dt, t_c, self.steps_per_contact, self.allow_coarse_dt)?;
-        let mut engine = Engine::new(law, self.world, dt, self.skin, self.thermostat)
-            .map_err(|e| ConfigError::Unrunnable(e.to_string()))?;
+        let mut engine = Engine::new(
+            law,
+            self.world,
+            dt,
+            (self.skin, self.inner_skin),
+            self.thermostat,
+        )
+        .map_err(|e| ConfigError::Unrunnable(e.to_string()))?;
         engine.contact_time = t_c;
         Ok(Box::new(engine))
     }

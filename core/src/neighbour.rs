@@ -1,5 +1,13 @@
-//! Verlet neighbour list with a skin, built in O(N) from a cell grid that knows
-//! about the shifted Lees-Edwards image rows.
+//! Verlet neighbour lists with a skin, built in O(N) from a cell grid that
+//! knows about the shifted Lees-Edwards image rows.
+//!
+//! Two levels: the neighbour list proper (range `r_c + skin`) is built from the
+//! grid, rarely; an inner list of the pairs near contact (range
+//! `r_c + inner_skin`) is filtered from it whenever the inner skin is used up,
+//! and is the one the pair loop reads. With stiff spheres almost every listed
+//! pair is apart on almost every step, so a thin inner list does far less work
+//! per step, and its rebuilds cost one pass over the outer list, not a grid
+//! search. With `inner_skin = skin` there is one level.
 //!
 //! The list is half (each pair once, `i < j`) and stored as compressed rows:
 //! the partners of `i` are `partner[start[i]..start[i + 1]]`, in the order the
@@ -28,45 +36,63 @@ pub struct CellTooSmall {
     pub half_edge: f64,
 }
 
-/// A half Verlet list in compressed-row form, with the bookkeeping that decides
-/// when it must be rebuilt.
+/// Half Verlet lists in compressed-row form, outer and inner, with the
+/// bookkeeping that decides when each must be rebuilt.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct VerletList {
     /// Largest centre distance at which any pair interacts.
     pub interaction_range: f64,
-    /// Extra distance kept in the list so it stays valid for several steps.
+    /// Extra distance kept in the outer list so it stays valid for many steps.
     pub skin: f64,
-    /// Row starts, length `n + 1`.
+    /// Extra distance kept in the inner list (at most `skin`).
+    pub inner_skin: f64,
+    /// Row starts of the inner list, length `n + 1`.
     pub start: Vec<u32>,
-    /// Partners `j > i` of each row.
+    /// Partners `j > i` of each inner row: the pairs the pair loop visits.
     pub partner: Vec<u32>,
-    /// Peculiar displacement of each particle since the last build.
+    /// Row starts of the outer list.
+    pub outer_start: Vec<u32>,
+    /// Partners of each outer row.
+    pub outer_partner: Vec<u32>,
+    /// Peculiar displacement of each particle since the last inner build.
     pub displacement: Vec<DVec3>,
     /// Largest squared entry of `displacement`, kept up to date by whoever
     /// moves the particles.
     pub largest_displacement_sq: f64,
-    /// Time since the last build.
+    /// Time since the last inner build.
     pub age: f64,
-    /// How many times the list has been built.
+    /// Bound on how far any pair's separation has changed between the outer
+    /// build and the last inner build.
+    pub outer_drift: f64,
+    /// How many times the outer list has been built from the grid.
     pub builds: u64,
+    /// How many times the inner list has been built.
+    pub inner_builds: u64,
 }
 
 impl VerletList {
-    /// An empty list for the given interaction range and skin.
-    pub fn new(interaction_range: f64, skin: f64) -> Self {
+    /// Empty lists for the given interaction range and skins (`inner_skin`
+    /// is capped at `skin`).
+    pub fn new(interaction_range: f64, skin: f64, inner_skin: f64) -> Self {
         Self {
             interaction_range,
             skin,
+            inner_skin: inner_skin.min(skin),
             ..Self::default()
         }
     }
 
-    /// `interaction_range + skin`.
+    /// `interaction_range + skin`: the outer list's range.
     pub fn list_range(&self) -> f64 {
         self.interaction_range + self.skin
     }
 
-    /// Number of listed pairs.
+    /// `interaction_range + inner_skin`: the inner list's range.
+    pub fn inner_range(&self) -> f64 {
+        self.interaction_range + self.inner_skin
+    }
+
+    /// Number of pairs in the inner list.
     pub fn pairs(&self) -> usize {
         self.partner.len()
     }
@@ -88,22 +114,42 @@ impl VerletList {
         Ok(())
     }
 
-    /// True when some pair outside the list may have come within the
-    /// interaction range since the last build.
+    /// How far any pair's separation may have changed since the last inner
+    /// build, for pairs whose y-separation is below `across`.
     ///
     /// With `D` the largest peculiar displacement of any particle and `T` the
-    /// age of the list, two particles' separation has changed by at most
-    /// `2D + shear_rate * T * (r_c + 2D)`: their own motion plus the mean flow
-    /// across a y-separation that is below `r_c + 2D` while they approach.
+    /// age of the inner list, two particles' separation has changed by at most
+    /// `2D + shear_rate * T * (across + 2D)`: their own motion plus the mean
+    /// flow across their y-separation.
+    fn epoch_bound(&self, shear_rate: f64, across: f64) -> f64 {
+        let d_max = self.largest_displacement_sq.sqrt();
+        2.0 * d_max + shear_rate.abs() * self.age * (across + 2.0 * d_max)
+    }
+
+    /// True when some pair outside the inner list may have come within the
+    /// interaction range since its last build (the pair's y-separation is
+    /// below `r_c + 2D` while it approaches).
     pub fn is_stale(&self, shear_rate: f64) -> bool {
         if self.start.is_empty() {
             return true;
         }
-        let d_max = self.largest_displacement_sq.sqrt();
-        let bound =
-            2.0 * d_max + shear_rate.abs() * self.age * (self.interaction_range + 2.0 * d_max);
+        let bound = self.epoch_bound(shear_rate, self.interaction_range);
         // Written so that a NaN bound (e.g. after `invalidate`) counts as stale.
-        bound >= self.skin || bound.is_nan()
+        bound >= self.inner_skin || bound.is_nan()
+    }
+
+    /// True when the outer list can no longer supply an inner list: some pair
+    /// outside it may now be within the inner range. Outer pairs were at least
+    /// `r_c + skin` apart at the outer build; they have since come closer by at
+    /// most `outer_drift` plus the current epoch's bound (for y-separations
+    /// below `r_c + skin`), so the outer list serves while that sum stays below
+    /// `skin - inner_skin`.
+    pub fn needs_grid(&self, shear_rate: f64) -> bool {
+        if self.outer_start.is_empty() {
+            return true;
+        }
+        let drift = self.outer_drift + self.epoch_bound(shear_rate, self.list_range());
+        drift > self.skin - self.inner_skin || drift.is_nan()
     }
 
     /// Force a rebuild at the next check (histories of listed pairs are kept).
@@ -111,7 +157,8 @@ impl VerletList {
         self.largest_displacement_sq = f64::INFINITY;
     }
 
-    /// Rebuild from the positions, carrying each surviving pair's history over.
+    /// Rebuild both lists from the positions, carrying each surviving pair's
+    /// history over.
     pub fn rebuild<H: Copy + Default + Send + Sync>(
         &mut self,
         cell: &LeesEdwardsCell,
@@ -119,38 +166,49 @@ impl VerletList {
         history: &mut Vec<H>,
     ) {
         let grid = Grid::new(cell, self.list_range(), position);
-        let n = position.len();
-        let search = RowSearch {
-            grid: &grid,
+        let outer = RowSearch::<()> {
             cell,
             position,
-            r2_list: self.list_range().powi(2),
+            r2: self.list_range().powi(2),
+            old: None,
+        }
+        .all_rows(&Candidates::Grid(&grid));
+        (self.outer_start, self.outer_partner) = (outer.0, outer.1);
+        self.outer_drift = 0.0;
+        self.builds += 1;
+        self.filter_inner(cell, position, history);
+    }
+
+    /// Rebuild the inner list from the outer one (see
+    /// [`needs_grid`](Self::needs_grid) for when that is allowed).
+    pub fn rebuild_inner<H: Copy + Default + Send + Sync>(
+        &mut self,
+        cell: &LeesEdwardsCell,
+        position: &[DVec3],
+        history: &mut Vec<H>,
+    ) {
+        self.outer_drift += self.epoch_bound(cell.shear_rate, self.list_range());
+        self.filter_inner(cell, position, history);
+    }
+
+    fn filter_inner<H: Copy + Default + Send + Sync>(
+        &mut self,
+        cell: &LeesEdwardsCell,
+        position: &[DVec3],
+        history: &mut Vec<H>,
+    ) {
+        let n = position.len();
+        let (start, partner, carried) = RowSearch {
+            cell,
+            position,
+            r2: self.inner_range().powi(2),
             old: (std::mem::size_of::<H>() != 0 && self.start.len() == n + 1).then_some((
                 &self.start[..],
                 &self.partner[..],
                 &history[..],
             )),
-        };
-        let chunks: Vec<Rows<H>> = if n >= PARALLEL_MIN {
-            (0..n.div_ceil(CHUNK))
-                .into_par_iter()
-                .map(|c| search.rows(c * CHUNK..((c + 1) * CHUNK).min(n)))
-                .collect()
-        } else {
-            vec![search.rows(0..n)]
-        };
-        let pairs = chunks.iter().map(|c| c.partner.len()).sum();
-        let mut start = Vec::with_capacity(n + 1);
-        start.push(0u32);
-        let mut partner = Vec::with_capacity(pairs);
-        let mut carried = Vec::with_capacity(pairs);
-        for c in &chunks {
-            let base = partner.len() as u32;
-            start.extend(c.end.iter().map(|e| base + e));
-            partner.extend_from_slice(&c.partner);
-            carried.extend_from_slice(&c.history);
         }
-        carried.resize(pairs, H::default());
+        .all_rows(&Candidates::Rows(&self.outer_start, &self.outer_partner));
         self.start = start;
         self.partner = partner;
         *history = carried;
@@ -158,13 +216,14 @@ impl VerletList {
         self.displacement.resize(n, DVec3::ZERO);
         self.largest_displacement_sq = 0.0;
         self.age = 0.0;
-        self.builds += 1;
+        self.inner_builds += 1;
     }
 
     /// Follow a reordering of the particles (`new_of[old]` is the new index):
-    /// the list keeps only pairs with a non-default history, renumbered, so
-    /// the next [`rebuild`](Self::rebuild) carries those histories over. The
-    /// displacements are permuted too.
+    /// the inner list keeps only pairs with a non-default history, renumbered,
+    /// so the next [`rebuild`](Self::rebuild) (which must follow: the outer
+    /// list is dropped) carries those histories over. The displacements are
+    /// permuted too.
     pub fn renumber<H: Copy + Default + PartialEq>(
         &mut self,
         new_of: &[u32],
@@ -190,6 +249,8 @@ impl VerletList {
         }
         self.partner = kept.iter().map(|&(_, b, _)| b).collect();
         *history = kept.iter().map(|&(_, _, h)| h).collect();
+        self.outer_start.clear();
+        self.outer_partner.clear();
         let mut moved = vec![DVec3::ZERO; n];
         for (old, d) in self.displacement.iter().enumerate() {
             moved[new_of[old] as usize] = *d;
@@ -206,7 +267,11 @@ impl VerletList {
 
     /// Bytes held by the list (capacity), for memory reports.
     pub fn heap_bytes(&self) -> usize {
-        (self.start.capacity() + self.partner.capacity()) * 4
+        (self.start.capacity()
+            + self.partner.capacity()
+            + self.outer_start.capacity()
+            + self.outer_partner.capacity())
+            * 4
             + self.displacement.capacity() * std::mem::size_of::<DVec3>()
     }
 }
@@ -220,18 +285,52 @@ struct Rows<H> {
     history: Vec<H>,
 }
 
-/// What building rows reads: the grid, the positions and the old list.
+/// Where the candidate partners of a row come from.
+enum Candidates<'a> {
+    /// The grid bins around the particle.
+    Grid(&'a Grid),
+    /// The rows of a wider list: `(start, partner)`.
+    Rows(&'a [u32], &'a [u32]),
+}
+
+/// What building rows reads: the positions, the squared range, the old list.
 struct RowSearch<'a, H> {
-    grid: &'a Grid,
     cell: &'a LeesEdwardsCell,
     position: &'a [DVec3],
-    r2_list: f64,
+    r2: f64,
     /// Old row starts, partners and histories, when histories are carried.
     old: Option<(&'a [u32], &'a [u32], &'a [H])>,
 }
 
-impl<H: Copy + Default> RowSearch<'_, H> {
-    fn rows(&self, range: std::ops::Range<usize>) -> Rows<H> {
+impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
+    /// Every row, in fixed chunks (in parallel when there are many), joined:
+    /// `(start, partner, history)`.
+    fn all_rows(&self, from: &Candidates<'_>) -> (Vec<u32>, Vec<u32>, Vec<H>) {
+        let n = self.position.len();
+        let chunks: Vec<Rows<H>> = if n >= PARALLEL_MIN {
+            (0..n.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|c| self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from))
+                .collect()
+        } else {
+            vec![self.rows(0..n, from)]
+        };
+        let pairs = chunks.iter().map(|c| c.partner.len()).sum();
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0u32);
+        let mut partner = Vec::with_capacity(pairs);
+        let mut history = Vec::with_capacity(pairs);
+        for c in &chunks {
+            let base = partner.len() as u32;
+            start.extend(c.end.iter().map(|e| base + e));
+            partner.extend_from_slice(&c.partner);
+            history.extend_from_slice(&c.history);
+        }
+        history.resize(pairs, H::default());
+        (start, partner, history)
+    }
+
+    fn rows(&self, range: std::ops::Range<usize>, from: &Candidates<'_>) -> Rows<H> {
         let mut out = Rows {
             end: Vec::with_capacity(range.len()),
             partner: Vec::with_capacity(8 * range.len()),
@@ -242,14 +341,26 @@ impl<H: Copy + Default> RowSearch<'_, H> {
         for i in range {
             let ri = self.position[i];
             let first = out.partner.len();
-            self.grid.stencil(self.grid.cell_of[i], &mut stencil);
-            for &b in &stencil.bins {
-                for &j in self.grid.members(b as usize) {
-                    if j as usize > i {
-                        let (d, _) = images.minimum_image(ri - self.position[j as usize]);
-                        if d.length_squared() < self.r2_list {
-                            out.partner.push(j);
+            let mut consider = |j: u32| {
+                let (d, _) = images.minimum_image(ri - self.position[j as usize]);
+                if d.length_squared() < self.r2 {
+                    out.partner.push(j);
+                }
+            };
+            match from {
+                Candidates::Grid(grid) => {
+                    grid.stencil(grid.cell_of[i], &mut stencil);
+                    for &b in &stencil.bins {
+                        for &j in grid.members(b as usize) {
+                            if j as usize > i {
+                                consider(j);
+                            }
                         }
+                    }
+                }
+                Candidates::Rows(start, partner) => {
+                    for &j in &partner[start[i] as usize..start[i + 1] as usize] {
+                        consider(j);
                     }
                 }
             }
@@ -437,7 +548,7 @@ mod tests {
             let mut cell = LeesEdwardsCell::new(length, 1.0);
             cell.offset = offset_frac * length.x;
             let pos: Vec<DVec3> = unit.iter().map(|&(a, b, c)| DVec3::new(a, b, c) * length).collect();
-            let mut list = VerletList::new(range, 0.0);
+            let mut list = VerletList::new(range, 0.0, 0.0);
             let mut hist: Vec<()> = Vec::new();
             list.rebuild(&cell, &pos, &mut hist);
             prop_assert_eq!(listed(&list, pos.len()), all_pairs(&cell, &pos, range));
@@ -452,7 +563,7 @@ mod tests {
             DVec3::new(1.9, 1.0, 1.0),
             DVec3::new(1.5, 1.7, 1.0),
         ];
-        let mut list = VerletList::new(1.0, 0.0);
+        let mut list = VerletList::new(1.0, 0.0, 0.0);
         let mut hist: Vec<u32> = Vec::new();
         list.rebuild(&cell, &pos, &mut hist);
         (cell, pos, list, hist)
@@ -511,7 +622,7 @@ mod tests {
                 ) * edge
             })
             .collect();
-        let mut list = VerletList::new(1.0, 0.2);
+        let mut list = VerletList::new(1.0, 0.2, 0.2);
         let mut hist: Vec<u64> = Vec::new();
         list.rebuild(&cell, &pos, &mut hist);
         assert_eq!(listed(&list, n), all_pairs(&cell, &pos, list.list_range()));
@@ -524,11 +635,77 @@ mod tests {
         assert_eq!(with_history(&list, &hist, n), before);
     }
 
+    /// Pairs of a row list, sorted.
+    fn rows_of(start: &[u32], partner: &[u32]) -> Vec<(u32, u32)> {
+        let mut pairs: Vec<(u32, u32)> = (0..start.len() - 1)
+            .flat_map(|i| {
+                let row = start[i] as usize..start[i + 1] as usize;
+                partner[row].iter().map(move |&j| (i as u32, j))
+            })
+            .collect();
+        pairs.sort_unstable();
+        pairs
+    }
+
+    #[test]
+    fn inner_list_filtered_from_the_outer_one_stays_exact_as_particles_move() {
+        let n = 2000;
+        let edge = (n as f64 / 0.5).cbrt();
+        let mut cell = LeesEdwardsCell::new(DVec3::splat(edge), 1.0);
+        cell.offset = 0.61 * edge;
+        let mut pos: Vec<DVec3> = (0..n)
+            .map(|i| {
+                let t = i as f64;
+                DVec3::new(
+                    (t * 0.618).fract(),
+                    (t * 0.414).fract(),
+                    (t * 0.732).fract(),
+                ) * edge
+            })
+            .collect();
+        let mut list = VerletList::new(1.0, 0.3, 0.05);
+        let mut hist: Vec<u64> = Vec::new();
+        list.rebuild(&cell, &pos, &mut hist);
+        assert_eq!(
+            rows_of(&list.outer_start, &list.outer_partner),
+            all_pairs(&cell, &pos, 1.3)
+        );
+        assert_eq!(listed(&list, n), all_pairs(&cell, &pos, 1.05));
+        for (k, h) in hist.iter_mut().enumerate() {
+            *h = 1 + k as u64;
+        }
+        let labels = with_history(&list, &hist, n);
+        // Move every sphere by up to 0.01 and shear the cell a little: the
+        // inner list is stale, the outer one still serves.
+        for (i, r) in pos.iter_mut().enumerate() {
+            let t = i as f64;
+            let step = DVec3::new((t * 1.3).sin(), (t * 2.9).cos(), (t * 0.7).sin()) * 0.0057;
+            let mut v = DVec3::ZERO;
+            *r += step;
+            list.displacement[i] = step;
+            cell.wrap(r, &mut v);
+        }
+        list.largest_displacement_sq = 0.01f64.powi(2);
+        list.age = 0.03;
+        cell.advance(0.03);
+        assert!(list.is_stale(1.0) && !list.needs_grid(1.0));
+        list.rebuild_inner(&cell, &pos, &mut hist);
+        assert_eq!(listed(&list, n), all_pairs(&cell, &pos, 1.05));
+        // A pair listed before and after keeps its label; a new pair starts at 0.
+        let before: std::collections::HashMap<(u32, u32), u64> = labels.into_iter().collect();
+        for (pair, h) in with_history(&list, &hist, n) {
+            assert_eq!(h, before.get(&pair).copied().unwrap_or(0), "{pair:?}");
+        }
+        // The drift adds up: after enough epochs the outer list must be rebuilt.
+        list.largest_displacement_sq = 0.1f64.powi(2);
+        assert!(list.needs_grid(1.0));
+    }
+
     #[test]
     fn a_history_free_law_stores_nothing() {
         let cell = LeesEdwardsCell::new(DVec3::splat(6.0), 1.0);
         let pos = vec![DVec3::new(1.0, 1.0, 1.0), DVec3::new(1.5, 1.0, 1.0)];
-        let mut list = VerletList::new(1.0, 0.2);
+        let mut list = VerletList::new(1.0, 0.2, 0.2);
         let mut hist: Vec<()> = Vec::new();
         list.rebuild(&cell, &pos, &mut hist);
         assert_eq!(hist.len(), 1);

@@ -82,6 +82,14 @@ pub fn prepare_in(scene: Scene, output_dir: Option<&Path>) -> Result<Prepared, C
     let world = World::new(particles, cell);
     let run = &scene.run;
     crate::error::positive("run.skin", run.skin)?;
+    let inner_skin = crate::error::positive("run.inner_skin", run.inner_skin())?;
+    if inner_skin > run.skin {
+        return Err(ConfigError::invalid(
+            "run.inner_skin",
+            inner_skin,
+            "must not exceed run.skin",
+        ));
+    }
     if run.sample_every == 0 {
         return Err(ConfigError::invalid(
             "run.sample_every",
@@ -103,6 +111,7 @@ pub fn prepare_in(scene: Scene, output_dir: Option<&Path>) -> Result<Prepared, C
         steps_per_contact: run.steps_per_contact,
         allow_coarse_dt: run.allow_coarse_dt,
         skin: run.skin * sys.diameter,
+        inner_skin: inner_skin * sys.diameter,
         thermostat: scene.thermostat.clone(),
         reduced_mass: 0.5 * mass,
         max_approach_speed,

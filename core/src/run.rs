@@ -91,8 +91,9 @@ pub enum Abort {
     /// A particle moved more than the skin in one step.
     #[error(
         "step {step}: particle {particle} moved {distance:.4} in one step, more than the \
-         neighbour skin {skin:.4}; pairs may have been missed. Likely cause: a time step far too \
-         coarse or an exploding force (lower run.dt); a larger run.skin only hides it"
+         skin {skin:.4} of the inner neighbour list; pairs may have been missed. Likely cause: a \
+         time step far too coarse or an exploding force (lower run.dt); a larger run.inner_skin \
+         only hides it"
     )]
     Jump {
         /// Step.
@@ -247,9 +248,20 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
             || p.observers
                 .iter()
                 .any(|o| due(o.as_ref()) && o.needs_pairs());
-        p.sim.step(tally);
+        let observed = p.observers.iter().any(|o| due(o.as_ref()));
+        let done = g + 1;
+        // Steps after which something reads the velocities (observers, the
+        // production start, the end) complete their last half kick; on the
+        // others it is fused into the next step's first. A checkpoint keeps a
+        // pending kick as it is, so checkpointing does not change the steps.
+        let looked_at = tally || observed || done == warmup || done == total;
+        if looked_at {
+            p.sim.step(tally);
+        } else {
+            p.sim.step_unobserved();
+        }
         at.steps_done += 1;
-        if p.observers.iter().any(|o| due(o.as_ref())) {
+        if observed {
             let sample = sample_of(p.sim.as_ref(), &start, wall_before);
             for o in p.observers.iter_mut().filter(|o| due(o.as_ref())) {
                 o.observe(&sample);
@@ -308,7 +320,7 @@ fn check_every_step(sim: &dyn Simulation, overlap_limit: Option<f64>) -> Option<
     let step = sim.world().step;
     // A jump past the skin first: it is the cause of whatever else looks wrong.
     let distance = sim.largest_step();
-    if distance > sim.skin() || distance.is_nan() {
+    if distance > sim.inner_skin() || distance.is_nan() {
         let p = &sim.world().particles;
         let dt = sim.dt();
         let moved = |a: usize| (p.velocity[a] * dt).length();
@@ -319,7 +331,7 @@ fn check_every_step(sim: &dyn Simulation, overlap_limit: Option<f64>) -> Option<
             step,
             particle,
             distance,
-            skin: sim.skin(),
+            skin: sim.inner_skin(),
         });
     }
     let (overlap, i, j) = sim.pairs().max_overlap;

@@ -192,6 +192,7 @@ mod tests {
                 steps_per_contact: 50.0,
                 allow_coarse_dt: false,
                 skin: 0.3,
+                inner_skin: 0.3,
                 thermostat: None,
                 reduced_mass: 0.5,
                 max_approach_speed: 1.0,

@@ -33,7 +33,7 @@ fn the_engine_applies_the_power_law_force_along_the_line_of_centres() {
     let r = 1.1;
     particles.position = vec![DVec3::new(3.0, 3.0, 3.0), DVec3::new(3.0 + r, 3.0, 3.0)];
     let world = World::new(particles, LeesEdwardsCell::new(DVec3::splat(8.0), 0.0));
-    let engine = Engine::new(law, world, 1e-3, 0.4, None).expect("cell fits");
+    let engine = Engine::new(law, world, 1e-3, (0.4, 0.4), None).expect("cell fits");
     // Listed, but its history takes no memory.
     assert_eq!(engine.history().len(), 1);
     assert_eq!(engine.history_bytes(), 0);

@@ -40,7 +40,7 @@ fn rebound(v0: f64, dt: f64) -> f64 {
         collisions: 0,
     };
     let law = LatchingSpring::variable(K1, S);
-    let mut engine = Engine::new(law, world, dt, 0.15, None).expect("cell fits");
+    let mut engine = Engine::new(law, world, dt, (0.15, 0.05), None).expect("cell fits");
     let distance = |e: &Engine<_>| {
         let p = &e.world().particles.position;
         (p[1] - p[0]).length()

@@ -54,6 +54,7 @@ fn collide(e: f64, masses: [f64; 2], v0: f64) -> Collision {
         steps_per_contact: 50.0,
         allow_coarse_dt: false,
         skin: 0.1,
+        inner_skin: 0.1,
         thermostat: None,
         reduced_mass: masses[0] * masses[1] / total,
         max_approach_speed: v0,
