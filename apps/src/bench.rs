@@ -37,6 +37,8 @@ pub struct Config {
     pub threads: usize,
     /// Neighbour skin in diameters (`None`: the scene default).
     pub skin: Option<f64>,
+    /// Inner-list skin in diameters (`None`: the scene default).
+    pub inner_skin: Option<f64>,
 }
 
 /// One measurement.
@@ -50,6 +52,9 @@ pub struct Record {
     pub threads: usize,
     /// Neighbour skin in diameters.
     pub skin: f64,
+    /// Inner-list skin in diameters.
+    #[serde(default)]
+    pub inner_skin: f64,
     /// Timed steps.
     pub steps: u64,
     /// Particle-steps per wall-clock second over the timed steps.
@@ -76,7 +81,7 @@ pub struct Phases {
 }
 
 /// The benchmark scene as TOML.
-pub fn scene_toml(n: usize, nu: f64, skin: Option<f64>) -> String {
+pub fn scene_toml(n: usize, nu: f64, skin: Option<f64>, inner_skin: Option<f64>) -> String {
     let m_star = 0.5;
     let k1 = m_star * (std::f64::consts::PI * (1.0 + RESTITUTION) / (2.0 * CONTACT_TIME)).powi(2);
     format!(
@@ -97,16 +102,17 @@ steps_per_contact = 50
 warmup_time = 0.0
 production_time = 1.0
 sample_every = 100
-{}"#,
-        skin.map_or(String::new(), |s| format!("skin = {s}\n"))
+{}{}"#,
+        skin.map_or(String::new(), |s| format!("skin = {s}\n")),
+        inner_skin.map_or(String::new(), |s| format!("inner_skin = {s}\n"))
     )
 }
 
 /// Measure one configuration on the current rayon pool.
 pub fn measure(c: Config) -> Result<Record> {
     let Config { n, nu, threads, .. } = c;
-    let scene = Scene::from_toml(&scene_toml(n, nu, c.skin))?;
-    let skin = scene.run.skin;
+    let scene = Scene::from_toml(&scene_toml(n, nu, c.skin, c.inner_skin))?;
+    let (skin, inner_skin) = (scene.run.skin, scene.run.inner_skin());
     let mut p = prepare(scene)?;
     for _ in 0..WARMUP_STEPS {
         p.sim.step(false);
@@ -132,6 +138,7 @@ pub fn measure(c: Config) -> Result<Record> {
         nu,
         threads,
         skin,
+        inner_skin,
         steps,
         particle_steps_per_second: steps as f64 * n as f64 / wall,
         peak_rss_bytes: peak_rss_bytes().unwrap_or(0),
@@ -172,6 +179,9 @@ pub fn measure_all(configs: &[Config]) -> Result<Vec<Record>> {
         if let Some(s) = c.skin {
             child.args(["--skin", &s.to_string()]);
         }
+        if let Some(s) = c.inner_skin {
+            child.args(["--inner-skin", &s.to_string()]);
+        }
         let status = child.status().context("running a benchmark child")?;
         if !status.success() {
             bail!("benchmark {c:?} failed");
@@ -196,11 +206,12 @@ pub struct BenchFile {
 /// Table header.
 pub fn header() -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>5} {:>8} {:>14} {:>9} {:>9} {:>9} {:>9} {:>11}",
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>8} {:>14} {:>9} {:>9} {:>9} {:>9} {:>11}",
         "N",
         "nu",
         "threads",
         "skin",
+        "inner",
         "steps",
         "part-steps/s",
         "neigh s",
@@ -214,11 +225,12 @@ pub fn header() -> String {
 /// One table row.
 pub fn row(r: &Record) -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>5} {:>8} {:>14.4e} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11.0}",
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>8} {:>14.4e} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11.0}",
         r.n,
         r.nu,
         r.threads,
         r.skin,
+        r.inner_skin,
         r.steps,
         r.particle_steps_per_second,
         r.seconds.neighbour,

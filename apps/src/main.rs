@@ -96,6 +96,9 @@ enum Command {
         /// Neighbour skins in diameters (default: the scene default, run.skin).
         #[arg(long, value_delimiter = ',')]
         skin: Vec<f64>,
+        /// Inner-list skins in diameters (default: the scene default, run.inner_skin).
+        #[arg(long, value_delimiter = ',')]
+        inner_skin: Vec<f64>,
         /// Write the records as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -164,8 +167,9 @@ fn dispatch(command: Command) -> Result<()> {
             nu,
             threads,
             skin,
+            inner_skin,
             json,
-        } => bench(n, nu, threads, skin, json),
+        } => bench(n, nu, threads, (skin, inner_skin), json),
         Command::Check {
             what: CheckWhat::Stability { out, convergence },
         } => check_stability(&out, convergence),
@@ -358,7 +362,7 @@ fn bench(
     n: Vec<usize>,
     nu: Vec<f64>,
     threads: Vec<usize>,
-    skin: Vec<f64>,
+    (skin, inner_skin): (Vec<f64>, Vec<f64>),
     json: Option<PathBuf>,
 ) -> Result<()> {
     use shearcell_app::bench;
@@ -369,22 +373,28 @@ fn bench(
         threads
     };
     threads.dedup();
-    let skins: Vec<Option<f64>> = if skin.is_empty() {
-        vec![None]
-    } else {
-        skin.into_iter().map(Some).collect()
+    let options = |v: Vec<f64>| -> Vec<Option<f64>> {
+        if v.is_empty() {
+            vec![None]
+        } else {
+            v.into_iter().map(Some).collect()
+        }
     };
+    let (skins, inner_skins) = (options(skin), options(inner_skin));
     let mut configs = Vec::new();
     for &nu in &nu {
         for &n in &n {
             for &skin in &skins {
-                for &threads in &threads {
-                    configs.push(bench::Config {
-                        n,
-                        nu,
-                        threads,
-                        skin,
-                    });
+                for &inner_skin in &inner_skins {
+                    for &threads in &threads {
+                        configs.push(bench::Config {
+                            n,
+                            nu,
+                            threads,
+                            skin,
+                            inner_skin,
+                        });
+                    }
                 }
             }
         }

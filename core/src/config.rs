@@ -168,7 +168,7 @@ pub struct RunSettings {
     #[serde(default = "default_skin")]
     pub skin: f64,
     /// Skin of the inner list of pairs near contact, filtered from the
-    /// neighbour list, in diameters (default 0.05, or `skin` if smaller;
+    /// neighbour list, in diameters (default 0.02, or `skin` if smaller;
     /// equal to `skin` for one list).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inner_skin: Option<f64>,
@@ -193,9 +193,9 @@ fn default_skin() -> f64 {
 }
 
 impl RunSettings {
-    /// The inner list's skin in diameters: `inner_skin`, or 0.05 (at most `skin`).
+    /// The inner list's skin in diameters: `inner_skin`, or 0.02 (at most `skin`).
     pub fn inner_skin(&self) -> f64 {
-        self.inner_skin.unwrap_or(self.skin.min(0.05))
+        self.inner_skin.unwrap_or(self.skin.min(0.02))
     }
 }
 
