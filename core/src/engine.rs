@@ -420,3 +420,81 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         self.world.particles.heap_bytes() + self.list.heap_bytes() + self.history_bytes()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::initial::thermal_velocities;
+    use crate::law::{PairForce, PairState};
+    use glam::DVec3;
+
+    /// A linear spring with a one-value history, enough to drive a dense
+    /// sheared packing.
+    #[derive(Clone, Copy)]
+    struct Spring;
+
+    impl ContactLaw for Spring {
+        type History = f64;
+        fn name(&self) -> &'static str {
+            "test_spring"
+        }
+        fn range(&self, sum_radii: f64) -> f64 {
+            sum_radii
+        }
+        fn contact_time(&self, _: f64, _: f64) -> Option<f64> {
+            None
+        }
+        fn interact(&self, pair: &PairState, h: &mut f64) -> PairForce {
+            *h = h.max(pair.overlap);
+            PairForce {
+                force: 1.6e5 * pair.overlap.max(0.0),
+                ..PairForce::default()
+            }
+        }
+    }
+
+    #[test]
+    fn every_overlapping_pair_is_in_the_inner_list_on_every_step_of_a_dense_sheared_run() {
+        // 512 spheres at nu = 0.5 on a jittered cubic lattice, hot and sheared.
+        let n_side = 8;
+        let edge = (512.0 * std::f64::consts::PI / 6.0 / 0.5f64).cbrt();
+        let cell = LeesEdwardsCell::new(DVec3::splat(edge), 5.0);
+        let mut p = Particles::uniform(512, 1.0, 1.0);
+        let a = edge / n_side as f64;
+        for (k, r) in p.position.iter_mut().enumerate() {
+            let (x, y, z) = (k % n_side, (k / n_side) % n_side, k / (n_side * n_side));
+            *r = (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * a;
+        }
+        p.velocity = thermal_velocities(3, &p.position, &cell, 3.0);
+        let world = World::new(p, cell);
+        let mut e = Engine::new(Spring, world, 1e-4, (0.3, 0.02), None).expect("fits");
+        let mut inner_builds = 0;
+        for step in 0..3000 {
+            if step % 3 == 0 {
+                e.step(false);
+            } else {
+                e.step_unobserved();
+            }
+            let (cell, pos) = (&e.world.cell, &e.world.particles.position);
+            for i in 0..pos.len() {
+                let listed = e.list.partners(i);
+                for j in i + 1..pos.len() {
+                    let (d, _) = cell.minimum_image(pos[i] - pos[j]);
+                    if d.length_squared() < 1.0 {
+                        assert!(
+                            listed.contains(&(j as u32)),
+                            "step {step}: pair ({i}, {j}) missed"
+                        );
+                    }
+                }
+            }
+            inner_builds = e.list.inner_builds;
+        }
+        // Both levels were exercised.
+        assert!(
+            e.list.builds >= 2 && inner_builds > 2 * e.list.builds,
+            "{} {inner_builds}",
+            e.list.builds
+        );
+    }
+}
