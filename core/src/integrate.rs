@@ -168,10 +168,10 @@ mod tests {
 
     /// The textbook update, one particle at a time.
     fn by_hand(p: &mut Particles, d: &mut [DVec3], cell: &LeesEdwardsCell, h: f64, dt: f64) {
-        for i in 0..p.len() {
+        for (i, d) in d.iter_mut().enumerate() {
             p.velocity[i] += p.force[i] * h / p.mass[i];
             let (r, v) = (p.position[i], p.velocity[i]);
-            d[i] += v * dt - DVec3::X * cell.shear_rate * (r.y + 0.5 * v.y * dt) * dt;
+            *d += v * dt - DVec3::X * cell.shear_rate * (r.y + 0.5 * v.y * dt) * dt;
             p.position[i] += v * dt;
             let (mut r, mut v) = (p.position[i], p.velocity[i]);
             cell.wrap(&mut r, &mut v);
@@ -212,8 +212,8 @@ mod tests {
             let mut p = spheres(n, &cell);
             let before = p.velocity.clone();
             kick(&mut p, 0.25);
-            for i in 0..n {
-                let expect = before[i] + p.force[i] * 0.25 / p.mass[i];
+            for (i, v0) in before.iter().enumerate() {
+                let expect = *v0 + p.force[i] * 0.25 / p.mass[i];
                 assert!((p.velocity[i] - expect).length() < 1e-12);
             }
         }
