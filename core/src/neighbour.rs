@@ -499,13 +499,40 @@ mod tests {
         out
     }
 
-    /// The listed pairs, sorted.
+    /// The pairs of the inner list, sorted.
     fn listed(list: &VerletList, n: usize) -> Vec<(u32, u32)> {
-        let mut pairs: Vec<(u32, u32)> = (0..n)
-            .flat_map(|i| list.partners(i).iter().map(move |&j| (i as u32, j)))
+        rows_of(&list.start[..=n], &list.partner)
+    }
+
+    /// Pairs of a row list, sorted.
+    fn rows_of(start: &[u32], partner: &[u32]) -> Vec<(u32, u32)> {
+        let mut pairs: Vec<(u32, u32)> = (0..start.len() - 1)
+            .flat_map(|i| {
+                let row = start[i] as usize..start[i + 1] as usize;
+                partner[row].iter().map(move |&j| (i as u32, j))
+            })
             .collect();
         pairs.sort_unstable();
         pairs
+    }
+
+    /// `n` points spread through a cubic cell at number density 0.5, its
+    /// image offset at `offset` of the edge.
+    fn scattered(n: usize, offset: f64) -> (LeesEdwardsCell, Vec<DVec3>) {
+        let edge = (n as f64 / 0.5).cbrt();
+        let mut cell = LeesEdwardsCell::new(DVec3::splat(edge), 1.0);
+        cell.offset = offset * edge;
+        let pos = (0..n)
+            .map(|i| {
+                let t = i as f64;
+                DVec3::new(
+                    (t * 0.618).fract(),
+                    (t * 0.414).fract(),
+                    (t * 0.732).fract(),
+                ) * edge
+            })
+            .collect();
+        (cell, pos)
     }
 
     /// Each listed pair with its history, sorted by pair.
@@ -609,19 +636,7 @@ mod tests {
     fn chunked_parallel_build_lists_every_pair_and_carries_every_history() {
         // Enough particles for the parallel path, in a sheared cell.
         let n = 3 * PARALLEL_MIN + 11;
-        let edge = (n as f64 / 0.5).cbrt();
-        let mut cell = LeesEdwardsCell::new(DVec3::splat(edge), 1.0);
-        cell.offset = 0.37 * edge;
-        let pos: Vec<DVec3> = (0..n)
-            .map(|i| {
-                let t = i as f64;
-                DVec3::new(
-                    (t * 0.618).fract(),
-                    (t * 0.414).fract(),
-                    (t * 0.732).fract(),
-                ) * edge
-            })
-            .collect();
+        let (cell, pos) = scattered(n, 0.37);
         let mut list = VerletList::new(1.0, 0.2, 0.2);
         let mut hist: Vec<u64> = Vec::new();
         list.rebuild(&cell, &pos, &mut hist);
@@ -635,34 +650,10 @@ mod tests {
         assert_eq!(with_history(&list, &hist, n), before);
     }
 
-    /// Pairs of a row list, sorted.
-    fn rows_of(start: &[u32], partner: &[u32]) -> Vec<(u32, u32)> {
-        let mut pairs: Vec<(u32, u32)> = (0..start.len() - 1)
-            .flat_map(|i| {
-                let row = start[i] as usize..start[i + 1] as usize;
-                partner[row].iter().map(move |&j| (i as u32, j))
-            })
-            .collect();
-        pairs.sort_unstable();
-        pairs
-    }
-
     #[test]
     fn inner_list_filtered_from_the_outer_one_stays_exact_as_particles_move() {
         let n = 2000;
-        let edge = (n as f64 / 0.5).cbrt();
-        let mut cell = LeesEdwardsCell::new(DVec3::splat(edge), 1.0);
-        cell.offset = 0.61 * edge;
-        let mut pos: Vec<DVec3> = (0..n)
-            .map(|i| {
-                let t = i as f64;
-                DVec3::new(
-                    (t * 0.618).fract(),
-                    (t * 0.414).fract(),
-                    (t * 0.732).fract(),
-                ) * edge
-            })
-            .collect();
+        let (mut cell, mut pos) = scattered(n, 0.61);
         let mut list = VerletList::new(1.0, 0.3, 0.05);
         let mut hist: Vec<u64> = Vec::new();
         list.rebuild(&cell, &pos, &mut hist);
