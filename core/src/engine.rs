@@ -411,6 +411,7 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         }
         self.world = s.world;
         self.list = s.list;
+        self.list.index_owners();
         self.history = s.history;
         self.kick_pending = s.kick_pending;
         Ok(())

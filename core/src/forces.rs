@@ -142,7 +142,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
 }
 
 /// One chunk of rows, starting at particle `base`; `force` and `history` are
-/// the chunk's own slices.
+/// the chunk's own slices. The chunk's pairs are visited in one flat loop.
 fn chunk<L: ContactLaw, const TALLY: bool>(
     inp: &Inputs<'_, L>,
     base: usize,
@@ -152,68 +152,62 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
 ) -> PairTotals {
     let (position, velocity, mass, radius) = (inp.position, inp.velocity, inp.mass, inp.radius);
     let (law, cell, list) = (inp.law, inp.cell, inp.list);
-    force.iter_mut().for_each(|f| *f = DVec3::ZERO);
+    force.fill(DVec3::ZERO);
     spill.clear();
     let end = base + force.len();
-    let first_pair = list.start[base] as usize;
+    let pairs = list.start[base] as usize..list.start[end] as usize;
     let mut totals = PairTotals::default();
     let jump = cell.image_velocity();
     let images = cell.images();
-    for i in base..end {
-        let (ri, vi, mi, ai) = (position[i], velocity[i], mass[i], radius[i]);
-        let mut fi = DVec3::ZERO;
-        let row = list.start[i] as usize..list.start[i + 1] as usize;
-        let own = row.start - first_pair..row.end - first_pair;
-        for (&j, h) in list.partner[row].iter().zip(&mut history[own]) {
-            let j = j as usize;
-            let sum_radii = ai + radius[j];
-            let range = law.range(sum_radii);
-            let (d, image_row) = images.minimum_image(ri - position[j]);
-            let r2 = d.length_squared();
-            if r2 >= range * range {
-                *h = L::History::default();
-                continue;
-            }
-            let r = r2.sqrt();
-            let approach_speed = if L::NEEDS_VELOCITY {
-                let mut dv = vi - velocity[j];
-                dv.x -= image_row * jump;
-                -dv.dot(d) / r
+    let owners = list.owner[pairs.clone()].iter();
+    for ((&i, &j), h) in owners.zip(&list.partner[pairs]).zip(history) {
+        let (i, j) = (i as usize, j as usize);
+        let sum_radii = radius[i] + radius[j];
+        let range = law.range(sum_radii);
+        let (d, image_row) = images.minimum_image(position[i] - position[j]);
+        let r2 = d.length_squared();
+        if r2 >= range * range {
+            *h = L::History::default();
+            continue;
+        }
+        let r = r2.sqrt();
+        let approach_speed = if L::NEEDS_VELOCITY {
+            let mut dv = velocity[i] - velocity[j];
+            dv.x -= image_row * jump;
+            -dv.dot(d) / r
+        } else {
+            0.0
+        };
+        let (mi, mj) = (mass[i], mass[j]);
+        let pair = PairState {
+            distance: r,
+            overlap: sum_radii - r,
+            approach_speed,
+            reduced_mass: mi * mj / (mi + mj),
+            dt: inp.dt,
+        };
+        let out = law.interact(&pair, h);
+        totals.dissipated += out.dissipated;
+        totals.new_contacts += out.new_contact as u64;
+        if out.force != 0.0 {
+            let f = d * (out.force / r);
+            force[i - base] += f;
+            if j < end {
+                force[j - base] -= f;
             } else {
-                0.0
-            };
-            let mj = mass[j];
-            let pair = PairState {
-                distance: r,
-                overlap: sum_radii - r,
-                approach_speed,
-                reduced_mass: mi * mj / (mi + mj),
-                dt: inp.dt,
-            };
-            let out = law.interact(&pair, h);
-            totals.dissipated += out.dissipated;
-            totals.new_contacts += out.new_contact as u64;
-            if out.force != 0.0 {
-                let f = d * (out.force / r);
-                fi += f;
-                if j < end {
-                    force[j - base] -= f;
-                } else {
-                    spill.push((j as u32, f));
-                }
-                if TALLY {
-                    totals.virial += DMat3::from_cols(d * f.x, d * f.y, d * f.z);
-                    totals.active_pairs += 1;
-                }
+                spill.push((j as u32, f));
             }
             if TALLY {
-                totals.stored_energy += out.energy;
-            }
-            if pair.overlap > totals.max_overlap.0 {
-                totals.max_overlap = (pair.overlap, i as u32, j as u32);
+                totals.virial += DMat3::from_cols(d * f.x, d * f.y, d * f.z);
+                totals.active_pairs += 1;
             }
         }
-        force[i - base] += fi;
+        if TALLY {
+            totals.stored_energy += out.energy;
+        }
+        if pair.overlap > totals.max_overlap.0 {
+            totals.max_overlap = (pair.overlap, i as u32, j as u32);
+        }
     }
     totals
 }

@@ -50,6 +50,12 @@ pub struct VerletList {
     pub start: Vec<u32>,
     /// Partners `j > i` of each inner row: the pairs the pair loop visits.
     pub partner: Vec<u32>,
+    /// The `i` of each inner pair (row `i` repeated over its partners), so
+    /// that the pair loop runs over pairs in one flat loop, not a short loop
+    /// per row whose exit the processor cannot predict. Derived from `start`;
+    /// not saved (see [`index_owners`](Self::index_owners)).
+    #[serde(skip)]
+    pub owner: Vec<u32>,
     /// Row starts of the outer list.
     pub outer_start: Vec<u32>,
     /// Partners of each outer row.
@@ -100,6 +106,17 @@ impl VerletList {
     /// Partners of particle `i`.
     pub fn partners(&self, i: usize) -> &[u32] {
         &self.partner[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
+    /// Fill [`owner`](Self::owner) from the row starts (after a build, and
+    /// after a saved list is read back).
+    pub fn index_owners(&mut self) {
+        self.owner.clear();
+        self.owner.reserve(self.partner.len());
+        for (i, row) in self.start.windows(2).enumerate() {
+            self.owner
+                .extend(std::iter::repeat_n(i as u32, (row[1] - row[0]) as usize));
+        }
     }
 
     /// Check that the list range fits the cell's minimum-image convention.
@@ -211,6 +228,7 @@ impl VerletList {
         .all_rows(&Candidates::Rows(&self.outer_start, &self.outer_partner));
         self.start = start;
         self.partner = partner;
+        self.index_owners();
         *history = carried;
         self.displacement.clear();
         self.displacement.resize(n, DVec3::ZERO);
@@ -248,6 +266,7 @@ impl VerletList {
             self.start[i + 1] += self.start[i];
         }
         self.partner = kept.iter().map(|&(_, b, _)| b).collect();
+        self.owner = kept.iter().map(|&(a, _, _)| a).collect();
         *history = kept.iter().map(|&(_, _, h)| h).collect();
         self.outer_start.clear();
         self.outer_partner.clear();
@@ -269,6 +288,7 @@ impl VerletList {
     pub fn heap_bytes(&self) -> usize {
         (self.start.capacity()
             + self.partner.capacity()
+            + self.owner.capacity()
             + self.outer_start.capacity()
             + self.outer_partner.capacity())
             * 4
@@ -499,9 +519,19 @@ mod tests {
         out
     }
 
-    /// The pairs of the inner list, sorted.
+    /// The pairs of the inner list, sorted; checks that the flat owner
+    /// column names the same pairs as the rows.
     fn listed(list: &VerletList, n: usize) -> Vec<(u32, u32)> {
-        rows_of(&list.start[..=n], &list.partner)
+        let pairs = rows_of(&list.start[..=n], &list.partner);
+        let mut flat: Vec<(u32, u32)> = list
+            .owner
+            .iter()
+            .copied()
+            .zip(list.partner.iter().copied())
+            .collect();
+        flat.sort_unstable();
+        assert_eq!(flat, pairs, "owner column out of step with the rows");
+        pairs
     }
 
     /// Pairs of a row list, sorted.
@@ -625,6 +655,8 @@ mod tests {
             new_of[o as usize] = k as u32;
         }
         list.renumber(&new_of, &mut hist);
+        // Only the pairs with a history are kept until the rebuild.
+        assert_eq!(listed(&list, 3), vec![(0, 2), (1, 2)]);
         let moved: Vec<DVec3> = order.iter().map(|&o| pos[o as usize]).collect();
         list.rebuild(&cell, &moved, &mut hist);
         // Old (0,1) is new (1,2); old (1,2) is new (0,2); old (0,2) is new (0,1).
