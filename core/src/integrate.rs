@@ -55,9 +55,46 @@ pub fn kick(p: &mut Particles, h: f64) {
 fn kick_rows(v: &mut [DVec3], f: &[DVec3], m: &[f64], h: f64) {
     let n = v.len();
     let (f, m) = (&f[..n], &m[..n]);
+    let mut per_mass = PerMass::new(h);
     for i in 0..n {
-        v[i] += f[i] * (h / m[i]);
+        v[i] += f[i] * per_mass.of(m[i]);
     }
+}
+
+/// `h / m`, divided again only when the mass differs from the last one (equal
+/// spheres: once per chunk instead of once per particle; same bits either way).
+struct PerMass {
+    h: f64,
+    mass: f64,
+    value: f64,
+}
+
+impl PerMass {
+    #[inline(always)]
+    fn new(h: f64) -> Self {
+        Self {
+            h,
+            mass: f64::NAN,
+            value: f64::NAN,
+        }
+    }
+
+    #[inline(always)]
+    fn of(&mut self, m: f64) -> f64 {
+        if m != self.mass {
+            self.mass = m;
+            self.value = self.h / m;
+        }
+        self.value
+    }
+}
+
+/// `0 <= x < l` for `l > 0`, on the bit patterns: non-negative doubles order
+/// like their bits, and a negative `x` (sign bit set) compares above any
+/// positive `l`. A `-0.0` or a NaN counts as outside (the wrap leaves them be).
+#[inline(always)]
+fn within(x: f64, l: f64) -> bool {
+    x.to_bits() < l.to_bits()
 }
 
 /// Kick by `h` (zero for none), then drift every particle by `dt`, wrap it
@@ -119,8 +156,9 @@ fn kick_drift_rows(
     let flow = cell.shear_rate * dt;
     let length = cell.length;
     let mut moved = Moved::default();
+    let mut per_mass = PerMass::new(h);
     for i in 0..n {
-        let vi = v[i] + f[i] * (h / m[i]);
+        let vi = v[i] + f[i] * per_mass.of(m[i]);
         let ri = r[i];
         let step = vi * dt;
         let mut peculiar = step;
@@ -130,7 +168,10 @@ fn kick_drift_rows(
         r[i] = moved_to;
         v[i] = vi;
         d[i] = di;
-        if !(moved_to.cmpge(DVec3::ZERO) & moved_to.cmplt(length)).all() {
+        if !(within(moved_to.x, length.x)
+            & within(moved_to.y, length.y)
+            & within(moved_to.z, length.z))
+        {
             wrap(cell, &mut r[i], &mut v[i]);
         }
         moved.displacement_sq = larger(moved.displacement_sq, di.length_squared());
