@@ -108,7 +108,7 @@ sample_every = 100
     )
 }
 
-/// Measure one configuration on the current rayon pool.
+/// Measure one configuration with as many threads as the current rayon pool has.
 pub fn measure(c: Config) -> Result<Record> {
     let Config { n, nu, threads, .. } = c;
     let scene = Scene::from_toml(&scene_toml(n, nu, c.skin, c.inner_skin))?;

@@ -158,9 +158,7 @@ fn dispatch(command: Command) -> Result<()> {
             threads,
         } => {
             set_threads(threads)?;
-            // Step on a pool thread: the parallel loops then start without a
-            // hand-off from the main thread at every step.
-            rayon::scope(|_| run(scene, out, quiet, checkpoint_every, resume))
+            run(scene, out, quiet, checkpoint_every, resume)
         }
         Command::Bench {
             n,
@@ -401,7 +399,7 @@ fn bench(
     }
     let records = if let [one] = configs[..] {
         set_threads(Some(one.threads))?;
-        vec![rayon::scope(|_| bench::measure(one))?]
+        vec![bench::measure(one)?]
     } else {
         eprintln!("{}", bench::header());
         bench::measure_all(&configs)?

@@ -267,30 +267,38 @@ impl Sweep {
         bar.set_message(message(0));
         let next = AtomicUsize::new(0);
         let failed = Mutex::new(Vec::new());
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .context("starting the worker threads")?;
-        pool.scope(|s| {
+        // Points run side by side, one thread each: inside a one-thread
+        // rayon pool, each point's engine steps without helper threads (see
+        // `shearcell_core::team`), so the points do not compete for the cores.
+        std::thread::scope(|s| -> Result<()> {
+            let (pending, next, failed, done, bar) = (&pending, &next, &failed, &done, &bar);
+            let (points_dir, message) = (&points_dir, &message);
             for _ in 0..threads {
-                s.spawn(|_| {
-                    while let Some(p) = pending.get(next.fetch_add(1, Ordering::Relaxed)) {
-                        // A panicking point fails alone; the others go on.
-                        let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
-                            run_point(p, &points_dir, &bar, &self.axes)
-                        }))
-                        .unwrap_or_else(|_| Err(anyhow!("the run panicked (message above)")));
-                        if let Err(e) = result {
-                            failed
-                                .lock()
-                                .unwrap_or_else(|e| e.into_inner())
-                                .push((p.id.clone(), e));
+                let alone = rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .build()
+                    .context("starting the worker threads")?;
+                s.spawn(move || {
+                    alone.install(|| {
+                        while let Some(p) = pending.get(next.fetch_add(1, Ordering::Relaxed)) {
+                            // A panicking point fails alone; the others go on.
+                            let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
+                                run_point(p, points_dir, bar, &self.axes)
+                            }))
+                            .unwrap_or_else(|_| Err(anyhow!("the run panicked (message above)")));
+                            if let Err(e) = result {
+                                failed
+                                    .lock()
+                                    .unwrap_or_else(|e| e.into_inner())
+                                    .push((p.id.clone(), e));
+                            }
+                            bar.set_message(message(done.fetch_add(1, Ordering::Relaxed) + 1));
                         }
-                        bar.set_message(message(done.fetch_add(1, Ordering::Relaxed) + 1));
-                    }
+                    })
                 });
             }
-        });
+            Ok(())
+        })?;
         bar.finish_and_clear();
         let results = opts.out.join("results.csv");
         write_atomic(&results, self.results_csv(&points_dir).as_bytes())?;

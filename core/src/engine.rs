@@ -6,6 +6,7 @@ use crate::integrate;
 use crate::law::ContactLaw;
 use crate::neighbour::{CellTooSmall, VerletList};
 use crate::particles::Particles;
+use crate::team::Team;
 use crate::thermostat::Thermostat;
 use serde::{Deserialize, Serialize};
 
@@ -155,6 +156,8 @@ pub struct Engine<L: ContactLaw> {
     good: Option<EngineState<L::History>>,
     /// The last step's second half kick is still to be applied.
     kick_pending: bool,
+    /// The threads of the parallel passes.
+    team: Team,
 }
 
 impl<L: ContactLaw> Engine<L> {
@@ -171,6 +174,7 @@ impl<L: ContactLaw> Engine<L> {
     ) -> Result<Self, CellTooSmall> {
         let max_sum_radii = 2.0 * world.particles.radius.iter().copied().fold(0.0, f64::max);
         let list = VerletList::new(law.range(max_sum_radii), skins.0, skins.1);
+        let world_len = world.particles.len();
         list.check_fits(&world.cell)?;
         let mut engine = Self {
             law,
@@ -186,11 +190,13 @@ impl<L: ContactLaw> Engine<L> {
             profile: None,
             good: None,
             kick_pending: false,
+            team: Team::for_particles(world_len),
         };
         engine.list.rebuild(
             &engine.world.cell,
             &engine.world.particles.position,
             &mut engine.history,
+            &mut engine.team,
         );
         engine.last = engine.forces(true);
         Ok(engine)
@@ -242,7 +248,7 @@ impl<L: ContactLaw> Engine<L> {
             &self.list,
             &mut self.history,
             self.dt,
-            &mut self.scratch,
+            (&mut self.scratch, &mut self.team),
         )
     }
 
@@ -254,8 +260,8 @@ impl<L: ContactLaw> Engine<L> {
             &mut w.particles,
             &mut self.list.displacement,
             &w.cell,
-            h,
-            self.dt,
+            (h, self.dt),
+            &mut self.team,
         );
         self.list.largest_displacement_sq = moved.displacement_sq;
         self.largest_step_sq = moved.step_sq;
@@ -274,7 +280,7 @@ impl<L: ContactLaw> Engine<L> {
         // half kick and the drift are one pass.
         self.world.cell.advance(self.dt);
         if let Some(t) = &self.thermostat {
-            integrate::kick(&mut self.world.particles, half);
+            integrate::kick(&mut self.world.particles, half, &mut self.team);
             t.apply(&mut self.world);
             self.kick_drift(0.0);
         } else {
@@ -292,19 +298,21 @@ impl<L: ContactLaw> Engine<L> {
             }
             let (cell, position) = (&self.world.cell, &self.world.particles.position);
             if grid {
-                self.list.rebuild(cell, position, &mut self.history);
+                self.list
+                    .rebuild(cell, position, &mut self.history, &mut self.team);
             } else {
-                self.list.rebuild_inner(cell, position, &mut self.history);
+                self.list
+                    .rebuild_inner(cell, position, &mut self.history, &mut self.team);
             }
         }
         clock.lap(&mut phases.neighbour);
         self.last = self.forces(tally);
         clock.lap(&mut phases.forces);
         if let Some(t) = &self.thermostat {
-            integrate::kick(&mut self.world.particles, half);
+            integrate::kick(&mut self.world.particles, half, &mut self.team);
             t.apply(&mut self.world);
         } else if sync {
-            integrate::kick(&mut self.world.particles, half);
+            integrate::kick(&mut self.world.particles, half, &mut self.team);
         } else {
             self.kick_pending = true;
         }
@@ -322,7 +330,7 @@ impl<L: ContactLaw> Engine<L> {
     /// Apply a pending half kick, so that the velocities are at the full step.
     fn finish_kick(&mut self) {
         if self.kick_pending {
-            integrate::kick(&mut self.world.particles, 0.5 * self.dt);
+            integrate::kick(&mut self.world.particles, 0.5 * self.dt, &mut self.team);
             self.kick_pending = false;
         }
     }

@@ -8,8 +8,8 @@ use crate::cell::LeesEdwardsCell;
 use crate::law::{ContactLaw, PairState};
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
+use crate::team::Team;
 use glam::{DMat3, DVec3};
-use rayon::prelude::*;
 
 /// Sums over pairs from one force evaluation.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -57,8 +57,6 @@ pub struct PairScratch {
     /// Per chunk: forces on particles past the chunk's end (`j > i`), applied
     /// after all chunks in chunk order.
     spill: Vec<Vec<(u32, DVec3)>>,
-    /// Per chunk sums.
-    totals: Vec<PairTotals>,
 }
 
 /// The read-only inputs of the pair loop.
@@ -73,10 +71,16 @@ struct Inputs<'a, L> {
     dt: f64,
 }
 
+/// The number of inner-list pairs in rows of chunk `c`.
+fn pairs_of(list: &VerletList, c: usize, n: usize) -> usize {
+    let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+    (list.start[hi] - list.start[lo]) as usize
+}
+
 /// Zero the forces, then add every listed pair's force.
 ///
 /// Rows of the half list are processed in fixed chunks of [`CHUNK`] particles,
-/// in parallel when there is more than one. Inside a chunk, the reaction on a
+/// spread over the team when there is more than one. Inside a chunk, the reaction on a
 /// partner in the same chunk is added at once; a reaction on a later chunk's
 /// particle is spilled and added after all chunks, in chunk order.
 pub fn accumulate<L: ContactLaw, const TALLY: bool>(
@@ -86,7 +90,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     list: &VerletList,
     history: &mut [L::History],
     dt: f64,
-    scratch: &mut PairScratch,
+    (scratch, team): (&mut PairScratch, &mut Team),
 ) -> PairTotals {
     let Particles {
         position,
@@ -113,23 +117,17 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     if chunks == 1 {
         totals = chunk::<L, TALLY>(&inputs, 0, force, history, &mut scratch.spill[0]);
     } else {
-        let mut rows: Vec<&mut [L::History]> = Vec::with_capacity(chunks);
+        let mut items = Vec::with_capacity(chunks);
         let mut rest = history;
-        for c in 0..chunks {
-            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-            let len = (list.start[hi] - list.start[lo]) as usize;
-            let (mine, others) = rest.split_at_mut(len);
-            rows.push(mine);
+        for (c, (f, spill)) in force.chunks_mut(CHUNK).zip(&mut scratch.spill).enumerate() {
+            let (h, others) = rest.split_at_mut(pairs_of(list, c, n));
             rest = others;
+            items.push((c, f, h, spill));
         }
-        force
-            .par_chunks_mut(CHUNK)
-            .zip(rows.into_par_iter())
-            .zip(scratch.spill.par_iter_mut())
-            .enumerate()
-            .map(|(c, ((f, h), spill))| chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill))
-            .collect_into_vec(&mut scratch.totals);
-        for t in &scratch.totals {
+        let sums = team.map(items, |(c, f, h, spill)| {
+            chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill)
+        });
+        for t in &sums {
             totals.merge(t);
         }
     }

@@ -14,6 +14,7 @@ use crate::Rng;
 use crate::cell::LeesEdwardsCell;
 use crate::error::{ConfigError, positive};
 use crate::neighbour::VerletList;
+use crate::team::Team;
 use glam::DVec3;
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -122,11 +123,12 @@ fn remove_overlaps(
     list.check_fits(&still)
         .map_err(|e| ConfigError::Unrunnable(format!("initial state: {e}")))?;
     let mut none: Vec<()> = Vec::new();
+    let mut team = Team::for_particles(pos.len());
     let mut push = vec![DVec3::ZERO; pos.len()];
     let mut worst = f64::INFINITY;
     for _ in 0..max_sweeps {
         if list.is_stale(0.0) {
-            list.rebuild(&still, pos, &mut none);
+            list.rebuild(&still, pos, &mut none, &mut team);
         }
         push.iter_mut().for_each(|p| *p = DVec3::ZERO);
         worst = 0.0;

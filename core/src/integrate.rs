@@ -3,15 +3,15 @@
 //! `r += v dt` (with the Lees-Edwards wrap), so that a step reads and writes
 //! the columns in two passes, not three.
 //!
-//! Both run over fixed chunks of [`CHUNK`] particles, in parallel when there
-//! are enough of them; the per-particle arithmetic does not depend on the
+//! Both run over fixed chunks of [`CHUNK`] particles, spread over a
+//! [`Team`] when there are enough of them; the per-particle arithmetic does not depend on the
 //! chunking, so neither do the results.
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::{CHUNK, PARALLEL_MIN};
 use crate::particles::Particles;
+use crate::team::Team;
 use glam::DVec3;
-use rayon::prelude::*;
 
 /// Largest squared movements of a drift.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -39,13 +39,15 @@ fn larger(a: f64, b: f64) -> f64 {
 }
 
 /// Half kick: `v_i += f_i h / m_i` for every particle.
-pub fn kick(p: &mut Particles, h: f64) {
+pub fn kick(p: &mut Particles, h: f64, team: &mut Team) {
     let rows = |(v, (f, m)): (&mut [DVec3], (&[DVec3], &[f64]))| kick_rows(v, f, m, h);
-    if p.len() >= PARALLEL_MIN {
-        p.velocity
-            .par_chunks_mut(CHUNK)
-            .zip(p.force.par_chunks(CHUNK).zip(p.mass.par_chunks(CHUNK)))
-            .for_each(rows);
+    if p.len() >= PARALLEL_MIN && team.members() > 1 {
+        let items = p
+            .velocity
+            .chunks_mut(CHUNK)
+            .zip(p.force.chunks(CHUNK).zip(p.mass.chunks(CHUNK)))
+            .collect();
+        team.map(items, rows);
     } else {
         rows((&mut p.velocity, (&p.force, &p.mass)));
     }
@@ -106,8 +108,8 @@ pub fn kick_drift(
     p: &mut Particles,
     displacement: &mut [DVec3],
     cell: &LeesEdwardsCell,
-    h: f64,
-    dt: f64,
+    (h, dt): (f64, f64),
+    team: &mut Team,
 ) -> Moved {
     let Particles {
         position,
@@ -117,17 +119,19 @@ pub fn kick_drift(
         ..
     } = p;
     let rows = |((r, v), (d, (f, m))): RowsMut<'_>| kick_drift_rows(r, v, d, f, m, cell, h, dt);
-    if position.len() >= PARALLEL_MIN {
-        position
-            .par_chunks_mut(CHUNK)
-            .zip(velocity.par_chunks_mut(CHUNK))
+    if position.len() >= PARALLEL_MIN && team.members() > 1 {
+        let items = position
+            .chunks_mut(CHUNK)
+            .zip(velocity.chunks_mut(CHUNK))
             .zip(
                 displacement
-                    .par_chunks_mut(CHUNK)
-                    .zip(force.par_chunks(CHUNK).zip(mass.par_chunks(CHUNK))),
+                    .chunks_mut(CHUNK)
+                    .zip(force.chunks(CHUNK).zip(mass.chunks(CHUNK))),
             )
-            .map(rows)
-            .reduce(Moved::default, Moved::max)
+            .collect();
+        team.map(items, rows)
+            .into_iter()
+            .fold(Moved::default(), Moved::max)
     } else {
         rows(((position, velocity), (displacement, (force, mass))))
     }
@@ -229,7 +233,13 @@ mod tests {
             let mut plain = fused.clone();
             let mut d_fused = vec![DVec3::splat(0.01); n];
             let mut d_plain = d_fused.clone();
-            let moved = kick_drift(&mut fused, &mut d_fused, &cell, 0.05, 0.1);
+            let moved = kick_drift(
+                &mut fused,
+                &mut d_fused,
+                &cell,
+                (0.05, 0.1),
+                &mut Team::new(2),
+            );
             by_hand(&mut plain, &mut d_plain, &cell, 0.05, 0.1);
             for i in 0..n {
                 assert!((fused.position[i] - plain.position[i]).length() < 1e-12);
@@ -252,7 +262,7 @@ mod tests {
         for n in [10, PARALLEL_MIN + 5] {
             let mut p = spheres(n, &cell);
             let before = p.velocity.clone();
-            kick(&mut p, 0.25);
+            kick(&mut p, 0.25, &mut Team::new(2));
             for (i, v0) in before.iter().enumerate() {
                 let expect = *v0 + p.force[i] * 0.25 / p.mass[i];
                 assert!((p.velocity[i] - expect).length() < 1e-12);

@@ -4,7 +4,7 @@
 //! uniform shear by Lees-Edwards boundaries ([`cell`]), stored as
 //! structure-of-arrays columns ([`particles`]), with an O(N) Verlet list that
 //! knows the shifted image rows ([`neighbour`]), a pair loop compiled once per
-//! contact law ([`forces`], [`law`]), velocity-Verlet stepping ([`engine`]),
+//! contact law ([`forces`], [`law`]), velocity-Verlet stepping ([`engine`]) on a team of threads ([`team`]),
 //! step events for observers ([`observer`]) and scene files whose names are
 //! turned into laws, initial states and observers through typetag
 //! ([`config`], [`law_spec`], [`initial`]).
@@ -28,6 +28,7 @@ pub mod observer;
 pub mod particles;
 pub mod prepare;
 pub mod run;
+pub mod team;
 pub mod thermostat;
 
 /// The seeded random-number generator used everywhere.

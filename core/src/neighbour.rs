@@ -20,8 +20,8 @@
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::{CHUNK, PARALLEL_MIN};
+use crate::team::Team;
 use glam::DVec3;
-use rayon::prelude::*;
 
 /// Why a neighbour list cannot be built for a cell.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -181,6 +181,7 @@ impl VerletList {
         cell: &LeesEdwardsCell,
         position: &[DVec3],
         history: &mut Vec<H>,
+        team: &mut Team,
     ) {
         let grid = Grid::new(cell, self.list_range(), position);
         let outer = RowSearch::<()> {
@@ -189,11 +190,11 @@ impl VerletList {
             r2: self.list_range().powi(2),
             old: None,
         }
-        .all_rows(&Candidates::Grid(&grid));
+        .all_rows(&Candidates::Grid(&grid), team);
         (self.outer_start, self.outer_partner) = (outer.0, outer.1);
         self.outer_drift = 0.0;
         self.builds += 1;
-        self.filter_inner(cell, position, history);
+        self.filter_inner(cell, position, history, team);
     }
 
     /// Rebuild the inner list from the outer one (see
@@ -203,9 +204,10 @@ impl VerletList {
         cell: &LeesEdwardsCell,
         position: &[DVec3],
         history: &mut Vec<H>,
+        team: &mut Team,
     ) {
         self.outer_drift += self.epoch_bound(cell.shear_rate, self.list_range());
-        self.filter_inner(cell, position, history);
+        self.filter_inner(cell, position, history, team);
     }
 
     fn filter_inner<H: Copy + Default + Send + Sync>(
@@ -213,6 +215,7 @@ impl VerletList {
         cell: &LeesEdwardsCell,
         position: &[DVec3],
         history: &mut Vec<H>,
+        team: &mut Team,
     ) {
         let n = position.len();
         let (start, partner, carried) = RowSearch {
@@ -225,7 +228,10 @@ impl VerletList {
                 &history[..],
             )),
         }
-        .all_rows(&Candidates::Rows(&self.outer_start, &self.outer_partner));
+        .all_rows(
+            &Candidates::Rows(&self.outer_start, &self.outer_partner),
+            team,
+        );
         self.start = start;
         self.partner = partner;
         self.index_owners();
@@ -323,15 +329,14 @@ struct RowSearch<'a, H> {
 }
 
 impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
-    /// Every row, in fixed chunks (in parallel when there are many), joined:
+    /// Every row, in fixed chunks (spread over the team when there are many), joined:
     /// `(start, partner, history)`.
-    fn all_rows(&self, from: &Candidates<'_>) -> (Vec<u32>, Vec<u32>, Vec<H>) {
+    fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> (Vec<u32>, Vec<u32>, Vec<H>) {
         let n = self.position.len();
-        let chunks: Vec<Rows<H>> = if n >= PARALLEL_MIN {
-            (0..n.div_ceil(CHUNK))
-                .into_par_iter()
-                .map(|c| self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from))
-                .collect()
+        let chunks: Vec<Rows<H>> = if n >= PARALLEL_MIN && team.members() > 1 {
+            team.map((0..n.div_ceil(CHUNK)).collect(), |c| {
+                self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from)
+            })
         } else {
             vec![self.rows(0..n, from)]
         };
@@ -607,7 +612,7 @@ mod tests {
             let pos: Vec<DVec3> = unit.iter().map(|&(a, b, c)| DVec3::new(a, b, c) * length).collect();
             let mut list = VerletList::new(range, 0.0, 0.0);
             let mut hist: Vec<()> = Vec::new();
-            list.rebuild(&cell, &pos, &mut hist);
+            list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
             prop_assert_eq!(listed(&list, pos.len()), all_pairs(&cell, &pos, range));
         }
     }
@@ -622,7 +627,7 @@ mod tests {
         ];
         let mut list = VerletList::new(1.0, 0.0, 0.0);
         let mut hist: Vec<u32> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist);
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
         (cell, pos, list, hist)
     }
 
@@ -635,10 +640,10 @@ mod tests {
         }
         // Particle 2 moves away from both: pairs (0,2), (1,2) leave the list.
         let moved = vec![pos[0], pos[1], DVec3::new(4.0, 4.0, 4.0)];
-        list.rebuild(&cell, &moved, &mut hist);
+        list.rebuild(&cell, &moved, &mut hist, &mut Team::new(2));
         assert_eq!(with_history(&list, &hist, 3), vec![((0, 1), 10)]);
         // It comes back: the pair starts with fresh history.
-        list.rebuild(&cell, &pos, &mut hist);
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
         let back = with_history(&list, &hist, 3);
         assert_eq!(back, vec![((0, 1), 10), ((0, 2), 0), ((1, 2), 0)]);
     }
@@ -658,7 +663,7 @@ mod tests {
         // Only the pairs with a history are kept until the rebuild.
         assert_eq!(listed(&list, 3), vec![(0, 2), (1, 2)]);
         let moved: Vec<DVec3> = order.iter().map(|&o| pos[o as usize]).collect();
-        list.rebuild(&cell, &moved, &mut hist);
+        list.rebuild(&cell, &moved, &mut hist, &mut Team::new(2));
         // Old (0,1) is new (1,2); old (1,2) is new (0,2); old (0,2) is new (0,1).
         let expect = vec![((0, 1), 0), ((0, 2), 30), ((1, 2), 10)];
         assert_eq!(with_history(&list, &hist, 3), expect);
@@ -671,14 +676,14 @@ mod tests {
         let (cell, pos) = scattered(n, 0.37);
         let mut list = VerletList::new(1.0, 0.2, 0.2);
         let mut hist: Vec<u64> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist);
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
         assert_eq!(listed(&list, n), all_pairs(&cell, &pos, list.list_range()));
         // Label every pair; a rebuild from the same positions keeps every label.
         for (k, h) in hist.iter_mut().enumerate() {
             *h = 1 + k as u64;
         }
         let before = with_history(&list, &hist, n);
-        list.rebuild(&cell, &pos, &mut hist);
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
         assert_eq!(with_history(&list, &hist, n), before);
     }
 
@@ -688,7 +693,7 @@ mod tests {
         let (mut cell, mut pos) = scattered(n, 0.61);
         let mut list = VerletList::new(1.0, 0.3, 0.05);
         let mut hist: Vec<u64> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist);
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
         assert_eq!(
             rows_of(&list.outer_start, &list.outer_partner),
             all_pairs(&cell, &pos, 1.3)
@@ -712,7 +717,7 @@ mod tests {
         list.age = 0.03;
         cell.advance(0.03);
         assert!(list.is_stale(1.0) && !list.needs_grid(1.0));
-        list.rebuild_inner(&cell, &pos, &mut hist);
+        list.rebuild_inner(&cell, &pos, &mut hist, &mut Team::new(2));
         assert_eq!(listed(&list, n), all_pairs(&cell, &pos, 1.05));
         // A pair listed before and after keeps its label; a new pair starts at 0.
         let before: std::collections::HashMap<(u32, u32), u64> = labels.into_iter().collect();
@@ -730,7 +735,7 @@ mod tests {
         let pos = vec![DVec3::new(1.0, 1.0, 1.0), DVec3::new(1.5, 1.0, 1.0)];
         let mut list = VerletList::new(1.0, 0.2, 0.2);
         let mut hist: Vec<()> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist);
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
         assert_eq!(hist.len(), 1);
         assert_eq!(std::mem::size_of_val(hist.as_slice()), 0);
     }

@@ -1,0 +1,295 @@
+//! A fixed team of threads for the short parallel passes of a step.
+//!
+//! A step of a few thousand spheres has two or three parallel passes of 5 to
+//! 30 microseconds each, with short serial stretches between them. A thread
+//! pool whose idle threads go to sleep within microseconds pays a wake-up
+//! (tens of microseconds on a virtual machine) for nearly every pass. The team
+//! keeps its helper threads spinning for a while after each pass
+//! ([`SPIN`]), and only then parks them, so that a run's passes find them
+//! awake and an idle team costs nothing.
+//!
+//! Work is handed out in fixed contiguous blocks: with `m` members, item `k`
+//! of `n` goes to member `k * m / n`, the caller being member 0. So the same
+//! member touches the same particles pass after pass (their data stay in its
+//! cache), and the results, returned in item order, do not depend on the
+//! number of members.
+//!
+//! The one module with `unsafe` code (the workspace denies it elsewhere): a
+//! job borrows the caller's data, so its lifetime is erased while the helpers
+//! run it, and [`Team::run`] waits for all of them before it returns.
+#![allow(unsafe_code)]
+
+use crate::forces::PARALLEL_MIN;
+use std::cell::UnsafeCell;
+use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// How long an idle helper spins before it parks.
+pub const SPIN: Duration = Duration::from_millis(2);
+
+/// A job as the helpers see it: its lifetime is erased, and [`Team::run`]
+/// does not return before every helper is done with it.
+type Job = *const (dyn Fn(usize) + Sync);
+
+/// What the caller and the helpers share.
+struct Shared {
+    /// The current job, written by the caller before `generation` moves on.
+    job: UnsafeCell<Option<Job>>,
+    /// Bumped once per job; a helper runs a job when it sees a new value.
+    generation: AtomicU64,
+    /// Helpers still running the current job.
+    remaining: AtomicUsize,
+    /// A helper's part of the current job panicked.
+    panicked: AtomicBool,
+    /// The team is being dropped.
+    stop: AtomicBool,
+    /// Helpers parked (or about to park) on `wake`.
+    sleepers: AtomicUsize,
+    lock: Mutex<()>,
+    wake: Condvar,
+}
+
+// SAFETY: `job` is written only by the caller of `run` while no helper reads
+// it (all have finished the previous job, `remaining == 0`), and read by
+// helpers only after they observe the new `generation` (release/acquire).
+unsafe impl Sync for Shared {}
+// SAFETY: the job pointer is only dereferenced under the protocol above.
+unsafe impl Send for Shared {}
+
+/// A team of `members` threads: the caller and `members - 1` helpers.
+pub struct Team {
+    shared: Arc<Shared>,
+    helpers: Vec<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Team {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Team({} members)", self.members())
+    }
+}
+
+impl Team {
+    /// A team of `members` threads (at least one: the caller).
+    pub fn new(members: usize) -> Self {
+        let shared = Arc::new(Shared {
+            job: UnsafeCell::new(None),
+            generation: AtomicU64::new(0),
+            remaining: AtomicUsize::new(0),
+            panicked: AtomicBool::new(false),
+            stop: AtomicBool::new(false),
+            sleepers: AtomicUsize::new(0),
+            lock: Mutex::new(()),
+            wake: Condvar::new(),
+        });
+        let helpers = (1..members.max(1))
+            .map(|rank| {
+                let s = Arc::clone(&shared);
+                std::thread::Builder::new()
+                    .name(format!("shearcell-team-{rank}"))
+                    .spawn(move || helper(&s, rank))
+                    .expect("spawning a team thread")
+            })
+            .collect();
+        Self { shared, helpers }
+    }
+
+    /// The caller alone: no helper threads.
+    pub fn solo() -> Self {
+        Self::new(1)
+    }
+
+    /// The team for passes over `n` particles: as many members as the
+    /// current rayon pool has threads (`--threads`) when there are at least
+    /// [`PARALLEL_MIN`] particles, else the caller alone.
+    pub fn for_particles(n: usize) -> Self {
+        if n >= PARALLEL_MIN {
+            Self::new(rayon::current_num_threads())
+        } else {
+            Self::solo()
+        }
+    }
+
+    /// Number of members, the caller included.
+    pub fn members(&self) -> usize {
+        self.helpers.len() + 1
+    }
+
+    /// Run `job(rank)` on every member, `rank` 0 on the calling thread, and
+    /// return when all are done. A panic in any member is raised here.
+    /// (`&mut`: one job at a time.)
+    pub fn run(&mut self, job: &(dyn Fn(usize) + Sync)) {
+        if self.helpers.is_empty() {
+            job(0);
+            return;
+        }
+        let s = &*self.shared;
+        // SAFETY: only the lifetime is changed; the helpers stop using the
+        // pointer before `remaining` reaches zero, and this function does not
+        // return (or unwind) before that.
+        let erased: Job = unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), Job>(job) };
+        // SAFETY: no helper reads `job` now: the last job's `remaining` was 0.
+        unsafe { *s.job.get() = Some(erased) };
+        s.remaining.store(self.helpers.len(), Ordering::Relaxed);
+        s.generation.fetch_add(1, Ordering::SeqCst);
+        if s.sleepers.load(Ordering::SeqCst) > 0 {
+            let _held = s.lock.lock().unwrap_or_else(|e| e.into_inner());
+            s.wake.notify_all();
+        }
+        let mine = catch_unwind(AssertUnwindSafe(|| job(0)));
+        let mut spins = 0u32;
+        while s.remaining.load(Ordering::Acquire) != 0 {
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(1024) {
+                // A helper without a core (an oversubscribed machine).
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+        if let Err(p) = mine {
+            resume_unwind(p);
+        }
+        if s.panicked.swap(false, Ordering::AcqRel) {
+            panic!("a team thread panicked (message above)");
+        }
+    }
+
+    /// `work(item)` for every item, each member taking one contiguous block
+    /// (see the module notes); the results in item order.
+    pub fn map<I: Send, R: Send>(&mut self, items: Vec<I>, work: impl Fn(I) -> R + Sync) -> Vec<R> {
+        let m = self.members();
+        if m == 1 {
+            return items.into_iter().map(work).collect();
+        }
+        let n = items.len();
+        let mut blocks: Vec<Vec<I>> = (0..m).map(|_| Vec::new()).collect();
+        for (k, item) in items.into_iter().enumerate() {
+            blocks[k * m / n].push(item);
+        }
+        let blocks: Vec<Mutex<Vec<I>>> = blocks.into_iter().map(Mutex::new).collect();
+        let results: Vec<Mutex<Vec<R>>> = (0..m).map(|_| Mutex::new(Vec::new())).collect();
+        self.run(&|rank| {
+            let mine = std::mem::take(&mut *blocks[rank].lock().unwrap_or_else(|e| e.into_inner()));
+            let out: Vec<R> = mine.into_iter().map(&work).collect();
+            *results[rank].lock().unwrap_or_else(|e| e.into_inner()) = out;
+        });
+        results
+            .into_iter()
+            .flat_map(|r| r.into_inner().unwrap_or_else(|e| e.into_inner()))
+            .collect()
+    }
+}
+
+impl Drop for Team {
+    fn drop(&mut self) {
+        let s = &*self.shared;
+        s.stop.store(true, Ordering::SeqCst);
+        {
+            let _held = s.lock.lock().unwrap_or_else(|e| e.into_inner());
+            s.wake.notify_all();
+        }
+        for h in self.helpers.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
+/// A helper's life: wait for a new job (spinning, then parked), run its part.
+fn helper(s: &Shared, rank: usize) {
+    let mut seen = 0u64;
+    loop {
+        let mut idle_since = None;
+        let mut spins = 0u32;
+        loop {
+            let g = s.generation.load(Ordering::Acquire);
+            if g != seen {
+                seen = g;
+                break;
+            }
+            if s.stop.load(Ordering::Acquire) {
+                return;
+            }
+            spins = spins.wrapping_add(1);
+            if !spins.is_multiple_of(256) {
+                std::hint::spin_loop();
+                continue;
+            }
+            let since = *idle_since.get_or_insert_with(Instant::now);
+            if since.elapsed() < SPIN {
+                continue;
+            }
+            // Park until the generation moves on (or the team stops). The
+            // caller reads `sleepers` after bumping the generation, and this
+            // thread checks the generation after counting itself in, so one
+            // of the two sees the other.
+            let mut held = s.lock.lock().unwrap_or_else(|e| e.into_inner());
+            s.sleepers.fetch_add(1, Ordering::SeqCst);
+            while s.generation.load(Ordering::SeqCst) == seen && !s.stop.load(Ordering::SeqCst) {
+                held = s.wake.wait(held).unwrap_or_else(|e| e.into_inner());
+            }
+            s.sleepers.fetch_sub(1, Ordering::SeqCst);
+            drop(held);
+            idle_since = None;
+        }
+        // SAFETY: published before the generation this thread just saw, and
+        // kept alive by `run` until `remaining` reaches zero.
+        let job = unsafe { (*s.job.get()).expect("a job is published with its generation") };
+        // SAFETY: see above.
+        let part = catch_unwind(AssertUnwindSafe(|| unsafe { (*job)(rank) }));
+        if part.is_err() {
+            s.panicked.store(true, Ordering::Release);
+        }
+        s.remaining.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn map_returns_results_in_item_order_for_any_team_size() {
+        for members in [1, 2, 3, 5] {
+            let mut team = Team::new(members);
+            for n in [0, 1, 2, 7, 64] {
+                let out = team.map((0..n).collect(), |k: u64| k * k);
+                assert_eq!(
+                    out,
+                    (0..n).map(|k| k * k).collect::<Vec<_>>(),
+                    "{members} {n}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn every_member_runs_its_part_once_per_job_even_after_parking() {
+        let mut team = Team::new(3);
+        let count = AtomicUsize::new(0);
+        for round in 0..200 {
+            if round == 100 {
+                // Long enough for the helpers to park.
+                std::thread::sleep(SPIN * 3);
+            }
+            team.run(&|rank| {
+                count.fetch_add(1 + rank * 1000, Ordering::Relaxed);
+            });
+        }
+        assert_eq!(count.load(Ordering::Relaxed), 200 * (3 + 1000 + 2000));
+    }
+
+    #[test]
+    fn a_panicking_helper_is_reported_to_the_caller() {
+        let mut team = Team::new(2);
+        let caught = catch_unwind(AssertUnwindSafe(|| {
+            team.run(&|rank| assert!(rank != 1, "helper fails"));
+        }));
+        assert!(caught.is_err());
+        // The team still works afterwards.
+        let out = team.map(vec![1, 2, 3], |k: i32| k + 1);
+        assert_eq!(out, vec![2, 3, 4]);
+    }
+}
