@@ -4,11 +4,11 @@
 //! the columns in two passes, not three.
 //!
 //! Both run over fixed chunks of [`CHUNK`] particles, spread over a
-//! [`Team`] when there are enough of them; the per-particle arithmetic does not depend on the
+//! [`Team`] when it has helpers (it decides when that pays); the per-particle arithmetic does not depend on the
 //! chunking, so neither do the results.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{CHUNK, PARALLEL_MIN};
+use crate::forces::CHUNK;
 use crate::particles::Particles;
 use crate::team::Team;
 use glam::DVec3;
@@ -41,7 +41,7 @@ fn larger(a: f64, b: f64) -> f64 {
 /// Half kick: `v_i += f_i h / m_i` for every particle.
 pub fn kick(p: &mut Particles, h: f64, team: &mut Team) {
     let rows = |(v, (f, m)): (&mut [DVec3], (&[DVec3], &[f64]))| kick_rows(v, f, m, h);
-    if p.len() >= PARALLEL_MIN && team.members() > 1 {
+    if team.members() > 1 {
         let items = p
             .velocity
             .chunks_mut(CHUNK)
@@ -119,7 +119,7 @@ pub fn kick_drift(
         ..
     } = p;
     let rows = |((r, v), (d, (f, m))): RowsMut<'_>| kick_drift_rows(r, v, d, f, m, cell, h, dt);
-    if position.len() >= PARALLEL_MIN && team.members() > 1 {
+    if team.members() > 1 {
         let items = position
             .chunks_mut(CHUNK)
             .zip(velocity.chunks_mut(CHUNK))
@@ -195,6 +195,7 @@ fn wrap(cell: &LeesEdwardsCell, r: &mut DVec3, v: &mut DVec3) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::forces::PARALLEL_MIN;
 
     /// Spheres with distinct masses, forces and velocities, some about to
     /// leave the cell through each face.
@@ -228,7 +229,10 @@ mod tests {
     fn fused_pass_equals_kick_then_drift_serial_and_parallel() {
         let mut cell = LeesEdwardsCell::new(DVec3::new(30.0, 20.0, 25.0), 2.0);
         cell.offset = 7.3;
-        for n in [100, 3 * PARALLEL_MIN + 17] {
+        for (n, members) in [100, 3 * PARALLEL_MIN + 17]
+            .into_iter()
+            .flat_map(|n| [(n, 1), (n, 2)])
+        {
             let mut fused = spheres(n, &cell);
             let mut plain = fused.clone();
             let mut d_fused = vec![DVec3::splat(0.01); n];
@@ -238,7 +242,7 @@ mod tests {
                 &mut d_fused,
                 &cell,
                 (0.05, 0.1),
-                &mut Team::new(2),
+                &mut Team::new(members),
             );
             by_hand(&mut plain, &mut d_plain, &cell, 0.05, 0.1);
             for i in 0..n {
@@ -259,10 +263,13 @@ mod tests {
     #[test]
     fn kick_adds_force_over_mass() {
         let cell = LeesEdwardsCell::new(DVec3::splat(10.0), 0.0);
-        for n in [10, PARALLEL_MIN + 5] {
+        for (n, members) in [10, PARALLEL_MIN + 5]
+            .into_iter()
+            .flat_map(|n| [(n, 1), (n, 2)])
+        {
             let mut p = spheres(n, &cell);
             let before = p.velocity.clone();
-            kick(&mut p, 0.25, &mut Team::new(2));
+            kick(&mut p, 0.25, &mut Team::new(members));
             for (i, v0) in before.iter().enumerate() {
                 let expect = *v0 + p.force[i] * 0.25 / p.mass[i];
                 assert!((p.velocity[i] - expect).length() < 1e-12);

@@ -15,11 +15,11 @@
 //! parallel to `partner` and is carried over on a rebuild by looking each new
 //! partner up in the old row (rows hold a handful of partners), so no hash map
 //! is touched on the hot path. Rows are built in fixed chunks of [`CHUNK`]
-//! particles, in parallel when there are enough; the list does not depend on
+//! particles, spread over the team when it has helpers; the list does not depend on
 //! the number of threads.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{CHUNK, PARALLEL_MIN};
+use crate::forces::CHUNK;
 use crate::team::Team;
 use glam::DVec3;
 
@@ -272,7 +272,7 @@ impl VerletList {
             self.start[i + 1] += self.start[i];
         }
         self.partner = kept.iter().map(|&(_, b, _)| b).collect();
-        self.owner = kept.iter().map(|&(a, _, _)| a).collect();
+        self.index_owners();
         *history = kept.iter().map(|&(_, _, h)| h).collect();
         self.outer_start.clear();
         self.outer_partner.clear();
@@ -333,7 +333,7 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
     /// `(start, partner, history)`.
     fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> (Vec<u32>, Vec<u32>, Vec<H>) {
         let n = self.position.len();
-        let chunks: Vec<Rows<H>> = if n >= PARALLEL_MIN && team.members() > 1 {
+        let chunks: Vec<Rows<H>> = if team.members() > 1 {
             team.map((0..n.div_ceil(CHUNK)).collect(), |c| {
                 self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from)
             })
@@ -510,6 +510,7 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::forces::PARALLEL_MIN;
     use proptest::prelude::*;
 
     fn all_pairs(cell: &LeesEdwardsCell, pos: &[DVec3], range: f64) -> Vec<(u32, u32)> {
@@ -612,7 +613,7 @@ mod tests {
             let pos: Vec<DVec3> = unit.iter().map(|&(a, b, c)| DVec3::new(a, b, c) * length).collect();
             let mut list = VerletList::new(range, 0.0, 0.0);
             let mut hist: Vec<()> = Vec::new();
-            list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
+            list.rebuild(&cell, &pos, &mut hist, &mut Team::solo());
             prop_assert_eq!(listed(&list, pos.len()), all_pairs(&cell, &pos, range));
         }
     }
@@ -627,7 +628,7 @@ mod tests {
         ];
         let mut list = VerletList::new(1.0, 0.0, 0.0);
         let mut hist: Vec<u32> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::solo());
         (cell, pos, list, hist)
     }
 
@@ -640,10 +641,10 @@ mod tests {
         }
         // Particle 2 moves away from both: pairs (0,2), (1,2) leave the list.
         let moved = vec![pos[0], pos[1], DVec3::new(4.0, 4.0, 4.0)];
-        list.rebuild(&cell, &moved, &mut hist, &mut Team::new(2));
+        list.rebuild(&cell, &moved, &mut hist, &mut Team::solo());
         assert_eq!(with_history(&list, &hist, 3), vec![((0, 1), 10)]);
         // It comes back: the pair starts with fresh history.
-        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::solo());
         let back = with_history(&list, &hist, 3);
         assert_eq!(back, vec![((0, 1), 10), ((0, 2), 0), ((1, 2), 0)]);
     }
@@ -663,7 +664,7 @@ mod tests {
         // Only the pairs with a history are kept until the rebuild.
         assert_eq!(listed(&list, 3), vec![(0, 2), (1, 2)]);
         let moved: Vec<DVec3> = order.iter().map(|&o| pos[o as usize]).collect();
-        list.rebuild(&cell, &moved, &mut hist, &mut Team::new(2));
+        list.rebuild(&cell, &moved, &mut hist, &mut Team::solo());
         // Old (0,1) is new (1,2); old (1,2) is new (0,2); old (0,2) is new (0,1).
         let expect = vec![((0, 1), 0), ((0, 2), 30), ((1, 2), 10)];
         assert_eq!(with_history(&list, &hist, 3), expect);
@@ -693,7 +694,7 @@ mod tests {
         let (mut cell, mut pos) = scattered(n, 0.61);
         let mut list = VerletList::new(1.0, 0.3, 0.05);
         let mut hist: Vec<u64> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::solo());
         assert_eq!(
             rows_of(&list.outer_start, &list.outer_partner),
             all_pairs(&cell, &pos, 1.3)
@@ -717,7 +718,7 @@ mod tests {
         list.age = 0.03;
         cell.advance(0.03);
         assert!(list.is_stale(1.0) && !list.needs_grid(1.0));
-        list.rebuild_inner(&cell, &pos, &mut hist, &mut Team::new(2));
+        list.rebuild_inner(&cell, &pos, &mut hist, &mut Team::solo());
         assert_eq!(listed(&list, n), all_pairs(&cell, &pos, 1.05));
         // A pair listed before and after keeps its label; a new pair starts at 0.
         let before: std::collections::HashMap<(u32, u32), u64> = labels.into_iter().collect();
@@ -735,7 +736,7 @@ mod tests {
         let pos = vec![DVec3::new(1.0, 1.0, 1.0), DVec3::new(1.5, 1.0, 1.0)];
         let mut list = VerletList::new(1.0, 0.2, 0.2);
         let mut hist: Vec<()> = Vec::new();
-        list.rebuild(&cell, &pos, &mut hist, &mut Team::new(2));
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::solo());
         assert_eq!(hist.len(), 1);
         assert_eq!(std::mem::size_of_val(hist.as_slice()), 0);
     }
