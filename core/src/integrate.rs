@@ -10,8 +10,13 @@
 use crate::cell::LeesEdwardsCell;
 use crate::forces::CHUNK;
 use crate::particles::Particles;
+use crate::prefetch;
 use crate::team::Team;
 use glam::DVec3;
+
+/// How many particles ahead of a pass its stores are prefetched (see
+/// [`prefetch`]; 12 to 32 measured the same).
+const AHEAD: usize = 16;
 
 /// Largest squared movements of a drift.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -59,6 +64,7 @@ fn kick_rows(v: &mut [DVec3], f: &[DVec3], m: &[f64], h: f64) {
     let (f, m) = (&f[..n], &m[..n]);
     let mut per_mass = PerMass::new(h);
     for i in 0..n {
+        prefetch::for_write(v, i + AHEAD);
         v[i] += f[i] * per_mass.of(m[i]);
     }
 }
@@ -162,6 +168,8 @@ fn kick_drift_rows(
     let mut moved = Moved::default();
     let mut per_mass = PerMass::new(h);
     for i in 0..n {
+        prefetch::for_write(r, i + AHEAD);
+        prefetch::for_write(v, i + AHEAD);
         let vi = v[i] + f[i] * per_mass.of(m[i]);
         let ri = r[i];
         let step = vi * dt;

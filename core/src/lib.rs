@@ -26,6 +26,7 @@ pub mod law_spec;
 pub mod neighbour;
 pub mod observer;
 pub mod particles;
+pub mod prefetch;
 pub mod prepare;
 pub mod run;
 pub mod team;

@@ -14,7 +14,8 @@
 //! cache), and the results, returned in item order, do not depend on the
 //! number of members.
 //!
-//! The one module with `unsafe` code (the workspace denies it elsewhere): a
+//! One of two modules with `unsafe` code (the workspace denies it elsewhere;
+//! the other is [`prefetch`](crate::prefetch)): a
 //! job borrows the caller's data, so its lifetime is erased while the helpers
 //! run it, and [`Team::run`] waits for all of them before it returns.
 #![allow(unsafe_code)]
