@@ -435,6 +435,7 @@ mod tests {
     use super::*;
     use crate::initial::thermal_velocities;
     use crate::law::{PairForce, PairState};
+    use crate::neighbour::holds;
     use glam::DVec3;
 
     /// A linear spring with a one-value history, enough to drive a dense
@@ -485,13 +486,14 @@ mod tests {
                 e.step_unobserved();
             }
             let (cell, pos) = (&e.world.cell, &e.world.particles.position);
-            for i in 0..pos.len() {
-                let listed = e.list.partners(i);
-                for j in i + 1..pos.len() {
+            let n = pos.len();
+            for i in 0..n {
+                for j in i + 1..n {
                     let (d, _) = cell.minimum_image(pos[i] - pos[j]);
+                    let (row, other) = if holds(i, j, n) { (i, j) } else { (j, i) };
                     if d.length_squared() < 1.0 {
                         assert!(
-                            listed.contains(&(j as u32)),
+                            e.list.partners(row).contains(&(other as u32)),
                             "step {step}: pair ({i}, {j}) missed"
                         );
                     }

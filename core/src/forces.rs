@@ -54,8 +54,8 @@ pub const PARALLEL_MIN: usize = 4 * CHUNK;
 /// Reused buffers of the pair loop.
 #[derive(Clone, Debug, Default)]
 pub struct PairScratch {
-    /// Per chunk: forces on particles past the chunk's end (`j > i`), applied
-    /// after all chunks in chunk order.
+    /// Per chunk: forces on particles outside the chunk, applied after all
+    /// chunks in chunk order.
     spill: Vec<Vec<(u32, DVec3)>>,
 }
 
@@ -81,7 +81,7 @@ fn pairs_of(list: &VerletList, c: usize, n: usize) -> usize {
 ///
 /// Rows of the half list are processed in fixed chunks of [`CHUNK`] particles,
 /// spread over the team when there is more than one. Inside a chunk, the reaction on a
-/// partner in the same chunk is added at once; a reaction on a later chunk's
+/// partner in the same chunk is added at once; a reaction on another chunk's
 /// particle is spilled and added after all chunks, in chunk order.
 pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     law: &L,
@@ -190,7 +190,7 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
         if out.force != 0.0 {
             let f = d * (out.force / r);
             force[i - base] += f;
-            if j < end {
+            if (base..end).contains(&j) {
                 force[j - base] -= f;
             } else {
                 spill.push((j as u32, f));

@@ -36,6 +36,22 @@ pub struct CellTooSmall {
     pub half_edge: f64,
 }
 
+/// Whether row `i` of a half list over `n` particles holds the pair `(i, j)`.
+///
+/// Each pair sits in exactly one row: the one from which the other index lies
+/// less than half way round, counting up modulo `n` (a tie goes to the lower
+/// index). With the particles in spatial order (slabs along z), a pair across
+/// the periodic wrap in z sits in the high row. So when threads take
+/// contiguous blocks, each reads the other's particles across one face of
+/// its block; with rows holding only `j > i`, the first thread read across
+/// both faces and the last one paid for it, its lines taken back at its next
+/// drift.
+#[inline(always)]
+pub fn holds(i: usize, j: usize, n: usize) -> bool {
+    let ahead = if j > i { j - i } else { j + n - i };
+    2 * ahead < n || (2 * ahead == n && j > i)
+}
+
 /// Half Verlet lists in compressed-row form, outer and inner, with the
 /// bookkeeping that decides when each must be rebuilt.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
@@ -48,7 +64,8 @@ pub struct VerletList {
     pub inner_skin: f64,
     /// Row starts of the inner list, length `n + 1`.
     pub start: Vec<u32>,
-    /// Partners `j > i` of each inner row: the pairs the pair loop visits.
+    /// Partners of each inner row (see [`holds`]): the pairs the pair loop
+    /// visits.
     pub partner: Vec<u32>,
     /// The `i` of each inner pair (row `i` repeated over its partners), so
     /// that the pair loop runs over pairs in one flat loop, not a short loop
@@ -253,17 +270,22 @@ impl VerletList {
         new_of: &[u32],
         history: &mut Vec<H>,
     ) {
+        let n = new_of.len();
         let mut kept: Vec<(u32, u32, H)> = Vec::new();
         for i in 0..self.start.len().saturating_sub(1) {
             for k in self.start[i] as usize..self.start[i + 1] as usize {
                 if history[k] != H::default() {
                     let (a, b) = (new_of[i], new_of[self.partner[k] as usize]);
-                    kept.push((a.min(b), a.max(b), history[k]));
+                    let (row, other) = if holds(a as usize, b as usize, n) {
+                        (a, b)
+                    } else {
+                        (b, a)
+                    };
+                    kept.push((row, other, history[k]));
                 }
             }
         }
         kept.sort_unstable_by_key(|&(a, b, _)| (a, b));
-        let n = new_of.len();
         self.start = vec![0; n + 1];
         for &(a, _, _) in &kept {
             self.start[a as usize + 1] += 1;
@@ -363,6 +385,7 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
         };
         let mut stencil = Stencil::default();
         let images = self.cell.images();
+        let n = self.position.len();
         for i in range {
             let ri = self.position[i];
             let first = out.partner.len();
@@ -377,7 +400,7 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
                     grid.stencil(grid.cell_of[i], &mut stencil);
                     for &b in &stencil.bins {
                         for &j in grid.members(b as usize) {
-                            if j as usize > i {
+                            if holds(i, j as usize, n) {
                                 consider(j);
                             }
                         }
@@ -534,18 +557,31 @@ mod tests {
             .iter()
             .copied()
             .zip(list.partner.iter().copied())
+            .map(|pair| ordered(pair, n))
             .collect();
         flat.sort_unstable();
         assert_eq!(flat, pairs, "owner column out of step with the rows");
         pairs
     }
 
-    /// Pairs of a row list, sorted.
+    /// The pair `(i, j)` as `(lower, higher)`, after checking that row `i`
+    /// is the one that should hold it.
+    fn ordered((i, j): (u32, u32), n: usize) -> (u32, u32) {
+        assert!(
+            holds(i as usize, j as usize, n),
+            "pair ({i}, {j}) in the wrong row"
+        );
+        (i.min(j), i.max(j))
+    }
+
+    /// Pairs of a row list as `(lower, higher)`, sorted (each checked to sit
+    /// in its row).
     fn rows_of(start: &[u32], partner: &[u32]) -> Vec<(u32, u32)> {
-        let mut pairs: Vec<(u32, u32)> = (0..start.len() - 1)
+        let n = start.len() - 1;
+        let mut pairs: Vec<(u32, u32)> = (0..n)
             .flat_map(|i| {
                 let row = start[i] as usize..start[i + 1] as usize;
-                partner[row].iter().map(move |&j| (i as u32, j))
+                partner[row].iter().map(move |&j| ordered((i as u32, j), n))
             })
             .collect();
         pairs.sort_unstable();
@@ -576,15 +612,21 @@ mod tests {
         let mut out: Vec<((u32, u32), H)> = (0..n)
             .flat_map(|i| {
                 let row = list.start[i] as usize..list.start[i + 1] as usize;
-                row.map(move |k| ((i as u32, list.partner[k]), hist[k]))
+                row.map(move |k| (ordered((i as u32, list.partner[k]), n), hist[k]))
             })
             .collect();
         out.sort_unstable_by_key(|&(p, _)| p);
         out
     }
 
-    /// Set the history of pair `(i, j)`.
+    /// Set the history of pair `(i, j)`, in whichever row holds it.
     fn set<H>(list: &VerletList, hist: &mut [H], (i, j): (u32, u32), h: H) {
+        let n = list.start.len() - 1;
+        let (i, j) = if holds(i as usize, j as usize, n) {
+            (i, j)
+        } else {
+            (j, i)
+        };
         let row = list.start[i as usize] as usize..list.start[i as usize + 1] as usize;
         let k = row
             .clone()
