@@ -166,22 +166,38 @@ impl Team {
             return items.into_iter().map(work).collect();
         }
         let n = items.len();
-        let mut blocks: Vec<Vec<I>> = (0..m).map(|_| Vec::new()).collect();
-        for (k, item) in items.into_iter().enumerate() {
-            blocks[k * m / n].push(item);
-        }
-        let blocks: Vec<Mutex<Vec<I>>> = blocks.into_iter().map(Mutex::new).collect();
-        let results: Vec<Mutex<Vec<R>>> = (0..m).map(|_| Mutex::new(Vec::new())).collect();
-        self.run(&|rank| {
-            let mine = std::mem::take(&mut *blocks[rank].lock().unwrap_or_else(|e| e.into_inner()));
-            let out: Vec<R> = mine.into_iter().map(&work).collect();
-            *results[rank].lock().unwrap_or_else(|e| e.into_inner()) = out;
-        });
-        results
+        // One slot per item, in and out: three allocations in all, whatever
+        // the team's size (the items, the slots, the results).
+        let slots: Vec<Mutex<Slot<I, R>>> = items
             .into_iter()
-            .flat_map(|r| r.into_inner().unwrap_or_else(|e| e.into_inner()))
+            .map(|item| Mutex::new(Slot::In(item)))
+            .collect();
+        self.run(&|rank| {
+            // Items k with k * m / n == rank.
+            for slot in &slots[(rank * n).div_ceil(m)..((rank + 1) * n).div_ceil(m)] {
+                let mut slot = slot.lock().unwrap_or_else(|e| e.into_inner());
+                if let Slot::In(item) = std::mem::replace(&mut *slot, Slot::Taken) {
+                    *slot = Slot::Out(work(item));
+                }
+            }
+        });
+        slots
+            .into_iter()
+            .map(
+                |slot| match slot.into_inner().unwrap_or_else(|e| e.into_inner()) {
+                    Slot::Out(r) => r,
+                    _ => unreachable!("run returns after every member has done its block"),
+                },
+            )
             .collect()
     }
+}
+
+/// An item of [`Team::map`] before and after its work.
+enum Slot<I, R> {
+    In(I),
+    Taken,
+    Out(R),
 }
 
 impl Drop for Team {
