@@ -10,6 +10,7 @@ use crate::neighbour::VerletList;
 use crate::particles::Particles;
 use crate::team::Team;
 use glam::{DMat3, DVec3};
+use std::sync::{Mutex, OnceLock};
 
 /// Sums over pairs from one force evaluation.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -82,7 +83,10 @@ fn pairs_of(list: &VerletList, c: usize, n: usize) -> usize {
 /// Rows of the half list are processed in fixed chunks of [`CHUNK`] particles,
 /// spread over the team when there is more than one. Inside a chunk, the reaction on a
 /// partner in the same chunk is added at once; a reaction on another chunk's
-/// particle is spilled and added after all chunks, in chunk order.
+/// particle is spilled, and added once all chunks are done, in chunk order:
+/// so every particle's sum runs in the same order on any number of threads.
+/// On a team, each member adds the spills onto its own particles (after a
+/// barrier), so that no thread writes another's force lines.
 pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
@@ -114,29 +118,86 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
         dt,
     };
     let mut totals = PairTotals::default();
-    if chunks == 1 {
-        totals = chunk::<L, TALLY>(&inputs, 0, force, history, &mut scratch.spill[0]);
-    } else {
-        let mut items = Vec::with_capacity(chunks);
-        let mut rest = history;
-        for (c, (f, spill)) in force.chunks_mut(CHUNK).zip(&mut scratch.spill).enumerate() {
-            let (h, others) = rest.split_at_mut(pairs_of(list, c, n));
-            rest = others;
-            items.push((c, f, h, spill));
+    if team.members() == 1 {
+        let (mut f_rest, mut h_rest) = (&mut force[..], history);
+        for (c, spill) in scratch.spill.iter_mut().enumerate() {
+            let (f, fs) = f_rest.split_at_mut(CHUNK.min(f_rest.len()));
+            let (h, hs) = h_rest.split_at_mut(pairs_of(list, c, n));
+            (f_rest, h_rest) = (fs, hs);
+            totals.merge(&chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill));
         }
-        let sums = team.map(items, |(c, f, h, spill)| {
-            chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill)
-        });
-        for t in &sums {
-            totals.merge(t);
-        }
+        add_spills(&scratch.spill, 0..n, |j, f| force[j] -= f);
+        return totals;
     }
-    for spill in &scratch.spill[..chunks] {
-        for &(j, f) in spill {
-            force[j as usize] -= f;
-        }
+    // Each chunk's force and history slices and its spill buffer (lent out
+    // for the pass), locked by the member that owns the chunk: nobody else
+    // touches them. What a chunk leaves for the others is published once it
+    // is done.
+    let mut parts = Vec::with_capacity(chunks);
+    let mut h_rest = history;
+    for (f, spill) in force.chunks_mut(CHUNK).zip(&mut scratch.spill) {
+        let (h, hs) = h_rest.split_at_mut(pairs_of(list, parts.len(), n));
+        h_rest = hs;
+        parts.push(Mutex::new((f, h, std::mem::take(spill))));
+    }
+    let done: Vec<OnceLock<(PairTotals, Spill)>> = (0..chunks).map(|_| OnceLock::new()).collect();
+    let blocks: Vec<_> = (0..team.members()).map(|r| team.block(r, chunks)).collect();
+    team.run_in_two(
+        &|rank| {
+            for c in blocks[rank].clone() {
+                let mut part = lock(&parts[c]);
+                let (f, h, spill) = &mut *part;
+                let sums = chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill);
+                done[c]
+                    .set((sums, std::mem::take(spill)))
+                    .expect("each chunk is done once");
+            }
+        },
+        &|rank| {
+            let own = blocks[rank].clone();
+            let mut mine: Vec<_> = own.clone().map(|c| lock(&parts[c])).collect();
+            let spills: Vec<&Spill> = done.iter().map(|d| &published(d).1).collect();
+            let particles = own.start * CHUNK..(own.end * CHUNK).min(n);
+            add_spills(&spills, particles, |j, f| {
+                mine[j / CHUNK - own.start].0[j % CHUNK] -= f;
+            });
+        },
+    );
+    for (d, kept) in done.into_iter().zip(&mut scratch.spill) {
+        let (sums, spill) = d.into_inner().expect("every chunk is done");
+        totals.merge(&sums);
+        *kept = spill;
     }
     totals
+}
+
+/// A chunk's reactions on other chunks' particles: `(j, f)`, to subtract.
+type Spill = Vec<(u32, DVec3)>;
+
+/// Subtract every spilled reaction on a particle in `particles`, going
+/// through the chunks' lists in chunk order.
+fn add_spills(
+    spills: &[impl AsRef<[(u32, DVec3)]>],
+    particles: std::ops::Range<usize>,
+    mut subtract: impl FnMut(usize, DVec3),
+) {
+    for spill in spills {
+        for &(j, f) in spill.as_ref() {
+            let j = j as usize;
+            if particles.contains(&j) {
+                subtract(j, f);
+            }
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn published<T>(cell: &OnceLock<T>) -> &T {
+    cell.get()
+        .expect("the first half of the pass is done on every member")
 }
 
 /// One chunk of rows, starting at particle `base`; `force` and `history` are

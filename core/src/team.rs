@@ -22,6 +22,7 @@
 
 use crate::forces::PARALLEL_MIN;
 use std::cell::UnsafeCell;
+use std::ops::Range;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -140,22 +141,49 @@ impl Team {
             s.wake.notify_all();
         }
         let mine = catch_unwind(AssertUnwindSafe(|| job(0)));
-        let mut spins = 0u32;
-        while s.remaining.load(Ordering::Acquire) != 0 {
-            spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(1024) {
-                // A helper without a core (an oversubscribed machine).
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
-        }
+        wait_until(|| s.remaining.load(Ordering::Acquire) == 0);
         if let Err(p) = mine {
             resume_unwind(p);
         }
         if s.panicked.swap(false, Ordering::AcqRel) {
             panic!("a team thread panicked (message above)");
         }
+    }
+
+    /// The items of `n` that member `rank` of this team takes: those with
+    /// `k * members / n == rank`, a contiguous block (see the module notes).
+    pub fn block(&self, rank: usize, n: usize) -> Range<usize> {
+        block(rank, self.members(), n)
+    }
+
+    /// `first(rank)` on every member, then, once every member is done with
+    /// it, `then(rank)` on every member: one job with a barrier inside, for a
+    /// pass whose second half reads what all members wrote in the first.
+    /// If `first` panics anywhere, no member runs `then`, and the panic is
+    /// raised here.
+    pub fn run_in_two(&mut self, first: &(dyn Fn(usize) + Sync), then: &(dyn Fn(usize) + Sync)) {
+        if self.helpers.is_empty() {
+            first(0);
+            then(0);
+            return;
+        }
+        let m = self.members();
+        let arrived = AtomicUsize::new(0);
+        let failed = AtomicBool::new(false);
+        self.run(&|rank| {
+            let done = catch_unwind(AssertUnwindSafe(|| first(rank)));
+            if done.is_err() {
+                failed.store(true, Ordering::Release);
+            }
+            // Every member arrives, also after a panic, so none waits forever.
+            arrived.fetch_add(1, Ordering::AcqRel);
+            wait_until(|| arrived.load(Ordering::Acquire) == m);
+            match done {
+                Err(p) => resume_unwind(p),
+                Ok(()) if !failed.load(Ordering::Acquire) => then(rank),
+                Ok(()) => {}
+            }
+        });
     }
 
     /// `work(item)` for every item, each member taking one contiguous block
@@ -173,8 +201,7 @@ impl Team {
             .map(|item| Mutex::new(Slot::In(item)))
             .collect();
         self.run(&|rank| {
-            // Items k with k * m / n == rank.
-            for slot in &slots[(rank * n).div_ceil(m)..((rank + 1) * n).div_ceil(m)] {
+            for slot in &slots[block(rank, m, n)] {
                 let mut slot = slot.lock().unwrap_or_else(|e| e.into_inner());
                 if let Slot::In(item) = std::mem::replace(&mut *slot, Slot::Taken) {
                     *slot = Slot::Out(work(item));
@@ -210,6 +237,25 @@ impl Drop for Team {
         }
         for h in self.helpers.drain(..) {
             let _ = h.join();
+        }
+    }
+}
+
+/// Items `k` of `n` with `k * m / n == rank`.
+fn block(rank: usize, m: usize, n: usize) -> Range<usize> {
+    (rank * n).div_ceil(m)..((rank + 1) * n).div_ceil(m)
+}
+
+/// Spin until `done()`, yielding now and then in case the thread we wait
+/// for has no core (an oversubscribed machine).
+fn wait_until(done: impl Fn() -> bool) {
+    let mut spins = 0u32;
+    while !done() {
+        spins = spins.wrapping_add(1);
+        if spins.is_multiple_of(1024) {
+            std::thread::yield_now();
+        } else {
+            std::hint::spin_loop();
         }
     }
 }
@@ -296,6 +342,69 @@ mod tests {
             });
         }
         assert_eq!(count.load(Ordering::Relaxed), 200 * (3 + 1000 + 2000));
+    }
+
+    #[test]
+    fn the_second_half_sees_what_every_member_wrote_in_the_first() {
+        for members in [1, 2, 3] {
+            let mut team = Team::new(members);
+            for round in 0..20 {
+                let written: Vec<AtomicUsize> = (0..members).map(|_| AtomicUsize::new(0)).collect();
+                let seen = AtomicUsize::new(0);
+                team.run_in_two(
+                    &|rank| {
+                        if rank == members - 1 && round % 5 == 0 {
+                            // The last member late: a second half that did not
+                            // wait for it would miss its value.
+                            std::thread::sleep(Duration::from_millis(2));
+                        }
+                        written[rank].store(rank + 1, Ordering::Relaxed);
+                    },
+                    &|_| {
+                        let all: usize = written.iter().map(|w| w.load(Ordering::Relaxed)).sum();
+                        seen.fetch_add(all, Ordering::Relaxed);
+                    },
+                );
+                let all = members * (members + 1) / 2;
+                assert_eq!(
+                    seen.load(Ordering::Relaxed),
+                    members * all,
+                    "{members} {round}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_panic_in_the_first_half_skips_the_second_and_reaches_the_caller() {
+        let mut team = Team::new(2);
+        let second = AtomicUsize::new(0);
+        let then = |_: usize| {
+            second.fetch_add(1, Ordering::Relaxed);
+        };
+        let caught = catch_unwind(AssertUnwindSafe(|| {
+            team.run_in_two(&|rank| assert!(rank != 1, "helper fails"), &then);
+        }));
+        assert!(caught.is_err());
+        assert_eq!(second.load(Ordering::Relaxed), 0);
+        team.run_in_two(&|_| {}, &then);
+        assert_eq!(second.load(Ordering::Relaxed), 2);
+    }
+
+    #[test]
+    fn blocks_are_contiguous_and_cover_every_item_once() {
+        for members in [1, 2, 3, 5] {
+            let team = Team::new(members);
+            for n in [0, 1, 7, 8, 63] {
+                let blocks: Vec<_> = (0..members).map(|r| team.block(r, n)).collect();
+                assert_eq!(blocks[0].start, 0);
+                assert_eq!(blocks[members - 1].end, n);
+                for (r, b) in blocks.iter().enumerate() {
+                    assert!(b.clone().all(|k| k * members / n == r), "{members} {n} {r}");
+                }
+                assert!(blocks.windows(2).all(|w| w[0].end == w[1].start));
+            }
+        }
     }
 
     #[test]
