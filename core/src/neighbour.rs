@@ -125,8 +125,8 @@ impl VerletList {
         &self.partner[self.start[i] as usize..self.start[i + 1] as usize]
     }
 
-    /// Fill [`owner`](Self::owner) from the row starts (after a build, and
-    /// after a saved list is read back).
+    /// Fill [`owner`](Self::owner) from the row starts (after a renumbering,
+    /// and after a saved list is read back; a build fills it as it goes).
     pub fn index_owners(&mut self) {
         self.owner.clear();
         self.owner.reserve(self.partner.len());
@@ -208,7 +208,7 @@ impl VerletList {
             old: None,
         }
         .all_rows(&Candidates::Grid(&grid), team);
-        (self.outer_start, self.outer_partner) = (outer.0, outer.1);
+        (self.outer_start, self.outer_partner) = (outer.start, outer.partner);
         self.outer_drift = 0.0;
         self.builds += 1;
         self.filter_inner(cell, position, history, team);
@@ -235,7 +235,7 @@ impl VerletList {
         team: &mut Team,
     ) {
         let n = position.len();
-        let (start, partner, carried) = RowSearch {
+        let inner = RowSearch {
             cell,
             position,
             r2: self.inner_range().powi(2),
@@ -249,10 +249,10 @@ impl VerletList {
             &Candidates::Rows(&self.outer_start, &self.outer_partner),
             team,
         );
-        self.start = start;
-        self.partner = partner;
-        self.index_owners();
-        *history = carried;
+        self.start = inner.start;
+        self.partner = inner.partner;
+        self.owner = inner.owner;
+        *history = inner.history;
         self.displacement.clear();
         self.displacement.resize(n, DVec3::ZERO);
         self.largest_displacement_sq = 0.0;
@@ -325,11 +325,21 @@ impl VerletList {
 }
 
 /// Rows of a range of particles: where each row ends (counted from the
-/// range's first pair), the partners, and the histories carried over (empty
-/// when there is nothing to carry).
+/// range's first pair), the partners and their rows' particles, and the
+/// histories carried over (empty when there is nothing to carry).
 struct Rows<H> {
     end: Vec<u32>,
     partner: Vec<u32>,
+    owner: Vec<u32>,
+    history: Vec<H>,
+}
+
+/// A whole list: row starts, partners, each pair's row, histories (see the
+/// fields of [`VerletList`]).
+struct Joined<H> {
+    start: Vec<u32>,
+    partner: Vec<u32>,
+    owner: Vec<u32>,
     history: Vec<H>,
 }
 
@@ -351,9 +361,8 @@ struct RowSearch<'a, H> {
 }
 
 impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
-    /// Every row, in fixed chunks (spread over the team when there are many), joined:
-    /// `(start, partner, history)`.
-    fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> (Vec<u32>, Vec<u32>, Vec<H>) {
+    /// Every row, in fixed chunks (spread over the team when there are many), joined.
+    fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> Joined<H> {
         let n = self.position.len();
         let chunks: Vec<Rows<H>> = if team.members() > 1 {
             team.map((0..n.div_ceil(CHUNK)).collect(), |c| {
@@ -366,21 +375,29 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
         let mut start = Vec::with_capacity(n + 1);
         start.push(0u32);
         let mut partner = Vec::with_capacity(pairs);
+        let mut owner = Vec::with_capacity(pairs);
         let mut history = Vec::with_capacity(pairs);
         for c in &chunks {
             let base = partner.len() as u32;
             start.extend(c.end.iter().map(|e| base + e));
             partner.extend_from_slice(&c.partner);
+            owner.extend_from_slice(&c.owner);
             history.extend_from_slice(&c.history);
         }
         history.resize(pairs, H::default());
-        (start, partner, history)
+        Joined {
+            start,
+            partner,
+            owner,
+            history,
+        }
     }
 
     fn rows(&self, range: std::ops::Range<usize>, from: &Candidates<'_>) -> Rows<H> {
         let mut out = Rows {
             end: Vec::with_capacity(range.len()),
             partner: Vec::with_capacity(8 * range.len()),
+            owner: Vec::with_capacity(8 * range.len()),
             history: Vec::new(),
         };
         let mut stencil = Stencil::default();
@@ -393,6 +410,7 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
                 let (d, _) = images.minimum_image(ri - self.position[j as usize]);
                 if d.length_squared() < self.r2 {
                     out.partner.push(j);
+                    out.owner.push(i as u32);
                 }
             };
             match from {
