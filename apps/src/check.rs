@@ -83,7 +83,7 @@ const SHORT: Edits<'static> = &[
     ),
 ];
 
-/// The cases of the matrix: name and edits on top of [`SHORT`].
+/// The cases of the matrix: name and edits on top of `SHORT`.
 pub fn cases() -> Vec<Case> {
     let mut c: Vec<Case> = Vec::new();
     for (k1, label) in [

@@ -6,7 +6,7 @@
 //! `shearcell validate hoover` checks the engine against Hoover's soft-sphere
 //! shear flow ([`validate`]).
 //! `shearcell check stability` runs stiff and extreme scenes ([`check`]);
-//! `shearcell bench` measures speed ([`bench`]).
+//! `shearcell bench` measures speed ([`bench`](mod@bench)).
 //! `shearcell sweep SWEEP.toml` runs a parameter study in parallel, resumably
 //! ([`sweep`]); `shearcell report DIR` draws the Walton & Braun figures and
 //! writes `report.md` from its `results.csv` ([`report`], figures by [`plot`]).

@@ -448,7 +448,7 @@ fn figure_one(study: &Study, law: usize, slopes: &[Slope]) -> Figure {
     }
 }
 
-/// Files written by [`write`].
+/// Files written by [`write`](fn@write).
 #[derive(Debug)]
 pub struct Written {
     /// `report.md`.
