@@ -8,7 +8,7 @@ use crate::cell::LeesEdwardsCell;
 use crate::law::{ContactLaw, PairState};
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
-use crate::team::Team;
+use crate::team::{Team, lock};
 use glam::{DMat3, DVec3};
 use std::sync::{Mutex, OnceLock};
 
@@ -189,10 +189,6 @@ fn add_spills(
             }
         }
     }
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 fn published<T>(cell: &OnceLock<T>) -> &T {

@@ -137,7 +137,7 @@ impl Team {
         s.remaining.store(self.helpers.len(), Ordering::Relaxed);
         s.generation.fetch_add(1, Ordering::SeqCst);
         if s.sleepers.load(Ordering::SeqCst) > 0 {
-            let _held = s.lock.lock().unwrap_or_else(|e| e.into_inner());
+            let _held = lock(&s.lock);
             s.wake.notify_all();
         }
         let mine = catch_unwind(AssertUnwindSafe(|| job(0)));
@@ -202,7 +202,7 @@ impl Team {
             .collect();
         self.run(&|rank| {
             for slot in &slots[block(rank, m, n)] {
-                let mut slot = slot.lock().unwrap_or_else(|e| e.into_inner());
+                let mut slot = lock(slot);
                 if let Slot::In(item) = std::mem::replace(&mut *slot, Slot::Taken) {
                     *slot = Slot::Out(work(item));
                 }
@@ -232,13 +232,20 @@ impl Drop for Team {
         let s = &*self.shared;
         s.stop.store(true, Ordering::SeqCst);
         {
-            let _held = s.lock.lock().unwrap_or_else(|e| e.into_inner());
+            let _held = lock(&s.lock);
             s.wake.notify_all();
         }
         for h in self.helpers.drain(..) {
             let _ = h.join();
         }
     }
+}
+
+/// Lock `m`, also after a panic elsewhere poisoned it (the data behind the
+/// team's locks stay consistent: a panicking part only leaves its own item
+/// unfinished, and the panic is raised to the caller anyway).
+pub fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Items `k` of `n` with `k * m / n == rank`.
@@ -288,7 +295,7 @@ fn helper(s: &Shared, rank: usize) {
             // caller reads `sleepers` after bumping the generation, and this
             // thread checks the generation after counting itself in, so one
             // of the two sees the other.
-            let mut held = s.lock.lock().unwrap_or_else(|e| e.into_inner());
+            let mut held = lock(&s.lock);
             s.sleepers.fetch_add(1, Ordering::SeqCst);
             while s.generation.load(Ordering::SeqCst) == seen && !s.stop.load(Ordering::SeqCst) {
                 held = s.wake.wait(held).unwrap_or_else(|e| e.into_inner());
