@@ -435,7 +435,7 @@ mod tests {
     use super::*;
     use crate::initial::thermal_velocities;
     use crate::law::{PairForce, PairState};
-    use crate::neighbour::holds;
+    use crate::neighbour::as_held;
     use glam::DVec3;
 
     /// A linear spring with a one-value history, enough to drive a dense
@@ -490,7 +490,7 @@ mod tests {
             for i in 0..n {
                 for j in i + 1..n {
                     let (d, _) = cell.minimum_image(pos[i] - pos[j]);
-                    let (row, other) = if holds(i, j, n) { (i, j) } else { (j, i) };
+                    let (row, other) = as_held(i, j, n);
                     if d.length_squared() < 1.0 {
                         assert!(
                             e.list.partners(row).contains(&(other as u32)),

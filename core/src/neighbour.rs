@@ -52,6 +52,13 @@ pub fn holds(i: usize, j: usize, n: usize) -> bool {
     2 * ahead < n || (2 * ahead == n && j > i)
 }
 
+/// The pair `{i, j}` of `n` particles as `(row, partner)`: the row that
+/// [`holds`] it first.
+#[inline(always)]
+pub fn as_held(i: usize, j: usize, n: usize) -> (usize, usize) {
+    if holds(i, j, n) { (i, j) } else { (j, i) }
+}
+
 /// Half Verlet lists in compressed-row form, outer and inner, with the
 /// bookkeeping that decides when each must be rebuilt.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
@@ -276,12 +283,8 @@ impl VerletList {
             for k in self.start[i] as usize..self.start[i + 1] as usize {
                 if history[k] != H::default() {
                     let (a, b) = (new_of[i], new_of[self.partner[k] as usize]);
-                    let (row, other) = if holds(a as usize, b as usize, n) {
-                        (a, b)
-                    } else {
-                        (b, a)
-                    };
-                    kept.push((row, other, history[k]));
+                    let (row, other) = as_held(a as usize, b as usize, n);
+                    kept.push((row as u32, other as u32, history[k]));
                 }
             }
         }
@@ -640,15 +643,11 @@ mod tests {
     /// Set the history of pair `(i, j)`, in whichever row holds it.
     fn set<H>(list: &VerletList, hist: &mut [H], (i, j): (u32, u32), h: H) {
         let n = list.start.len() - 1;
-        let (i, j) = if holds(i as usize, j as usize, n) {
-            (i, j)
-        } else {
-            (j, i)
-        };
-        let row = list.start[i as usize] as usize..list.start[i as usize + 1] as usize;
+        let (i, j) = as_held(i as usize, j as usize, n);
+        let row = list.start[i] as usize..list.start[i + 1] as usize;
         let k = row
             .clone()
-            .find(|&k| list.partner[k] == j)
+            .find(|&k| list.partner[k] as usize == j)
             .expect("pair listed");
         hist[k] = h;
     }
