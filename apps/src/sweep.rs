@@ -51,6 +51,7 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 use shearcell_core::config::Scene;
 use shearcell_core::prepare::prepare;
+use shearcell_core::team::lock;
 use std::collections::{BTreeMap, BTreeSet};
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
@@ -287,10 +288,7 @@ impl Sweep {
                             }))
                             .unwrap_or_else(|_| Err(anyhow!("the run panicked (message above)")));
                             if let Err(e) = result {
-                                failed
-                                    .lock()
-                                    .unwrap_or_else(|e| e.into_inner())
-                                    .push((p.id.clone(), e));
+                                lock(failed).push((p.id.clone(), e));
                             }
                             bar.set_message(message(done.fetch_add(1, Ordering::Relaxed) + 1));
                         }

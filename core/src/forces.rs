@@ -126,7 +126,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
             (f_rest, h_rest) = (fs, hs);
             totals.merge(&chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill));
         }
-        add_spills(&scratch.spill, 0..n, |j, f| force[j] -= f);
+        add_spills(scratch.spill.iter(), 0..n, |j, f| force[j] -= f);
         return totals;
     }
     // Each chunk's force and history slices and its spill buffer (lent out
@@ -156,9 +156,9 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
         &|rank| {
             let own = blocks[rank].clone();
             let mut mine: Vec<_> = own.clone().map(|c| lock(&parts[c])).collect();
-            let spills: Vec<&Spill> = done.iter().map(|d| &published(d).1).collect();
+            let spills = done.iter().map(|d| &published(d).1);
             let particles = own.start * CHUNK..(own.end * CHUNK).min(n);
-            add_spills(&spills, particles, |j, f| {
+            add_spills(spills, particles, |j, f| {
                 mine[j / CHUNK - own.start].0[j % CHUNK] -= f;
             });
         },
@@ -176,13 +176,13 @@ type Spill = Vec<(u32, DVec3)>;
 
 /// Subtract every spilled reaction on a particle in `particles`, going
 /// through the chunks' lists in chunk order.
-fn add_spills(
-    spills: &[impl AsRef<[(u32, DVec3)]>],
+fn add_spills<'a>(
+    spills: impl Iterator<Item = &'a Spill>,
     particles: std::ops::Range<usize>,
     mut subtract: impl FnMut(usize, DVec3),
 ) {
     for spill in spills {
-        for &(j, f) in spill.as_ref() {
+        for &(j, f) in spill {
             let j = j as usize;
             if particles.contains(&j) {
                 subtract(j, f);

@@ -4,8 +4,9 @@
 //! the columns in two passes, not three.
 //!
 //! Both run over fixed chunks of [`CHUNK`] particles, spread over a
-//! [`Team`] when it has helpers (it decides when that pays); the per-particle arithmetic does not depend on the
-//! chunking, so neither do the results.
+//! [`Team`] when it has helpers (it decides when that pays); the
+//! per-particle arithmetic does not depend on the chunking, so neither do the
+//! results.
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::CHUNK;

@@ -4,10 +4,10 @@
 //! uniform shear by Lees-Edwards boundaries ([`cell`]), stored as
 //! structure-of-arrays columns ([`particles`]), with an O(N) Verlet list that
 //! knows the shifted image rows ([`neighbour`]), a pair loop compiled once per
-//! contact law ([`forces`], [`law`]), velocity-Verlet stepping ([`engine`]) on a team of threads ([`team`]),
-//! step events for observers ([`observer`]) and scene files whose names are
-//! turned into laws, initial states and observers through typetag
-//! ([`config`], [`law_spec`], [`initial`]).
+//! contact law ([`forces`], [`law`]), velocity-Verlet stepping ([`engine`])
+//! on a team of threads ([`team`]), step events for observers ([`observer`])
+//! and scene files whose names are turned into laws, initial states and
+//! observers through typetag ([`config`], [`law_spec`], [`initial`]).
 //!
 //! Conventions (see `PHYSICS.md`): flow x, gradient y, vorticity z; mean flow
 //! `u_x = shear_rate * y`; stress is compressive-positive,
