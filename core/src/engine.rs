@@ -2,6 +2,7 @@
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::{PairScratch, PairTotals, accumulate};
+use crate::fused::{self, Stepped};
 use crate::integrate;
 use crate::law::ContactLaw;
 use crate::neighbour::{CellTooSmall, VerletList};
@@ -121,10 +122,14 @@ struct Stopwatch(Option<std::time::Instant>);
 
 impl Stopwatch {
     fn lap(&mut self, phase: &mut f64) {
+        self.lap_at(std::time::Instant::now(), phase);
+    }
+
+    /// A lap that ended at `at` (not before the last one).
+    fn lap_at(&mut self, at: std::time::Instant, phase: &mut f64) {
         if let Some(last) = self.0 {
-            let now = std::time::Instant::now();
-            *phase += (now - last).as_secs_f64();
-            self.0 = Some(now);
+            *phase += at.saturating_duration_since(last).as_secs_f64();
+            self.0 = Some(at.max(last));
         }
     }
 }
@@ -252,20 +257,52 @@ impl<L: ContactLaw> Engine<L> {
         )
     }
 
-    /// Kick by `h`, then drift (one pass), and keep the neighbour list's
-    /// displacement bookkeeping.
-    fn kick_drift(&mut self, h: f64) {
+    /// Kick by `h`, drift, and, unless that made the inner list stale, run
+    /// the pair loop: one job on the team ([`fused`]). Keeps the neighbour
+    /// list's displacement bookkeeping.
+    fn kick_drift_forces(&mut self, h: f64, tally: bool) -> Stepped {
+        let pass = if tally {
+            fused::kick_drift_forces::<L, true>
+        } else {
+            fused::kick_drift_forces::<L, false>
+        };
+        let age = self.list.age + self.dt;
+        let mut displacement = std::mem::take(&mut self.list.displacement);
         let w = &mut self.world;
-        let moved = integrate::kick_drift(
+        let (list, shear_rate) = (&self.list, w.cell.shear_rate);
+        let stepped = pass(
+            &self.law,
             &mut w.particles,
-            &mut self.list.displacement,
-            &w.cell,
+            (&w.cell, list),
+            &mut displacement,
+            &mut self.history,
             (h, self.dt),
-            &mut self.team,
+            &|moved| list.stale_after(moved.displacement_sq, age, shear_rate),
+            (&mut self.scratch, &mut self.team),
         );
-        self.list.largest_displacement_sq = moved.displacement_sq;
-        self.largest_step_sq = moved.step_sq;
-        self.list.age += self.dt;
+        self.list.displacement = displacement;
+        self.list.largest_displacement_sq = stepped.moved.displacement_sq;
+        self.list.age = age;
+        self.largest_step_sq = stepped.moved.step_sq;
+        stepped
+    }
+
+    /// Rebuild the neighbour lists (the inner one from the outer one when
+    /// that still serves; now and then reordering the particles first).
+    fn rebuild_lists(&mut self) {
+        let shear_rate = self.world.cell.shear_rate;
+        let grid = self.list.needs_grid(shear_rate);
+        if grid && self.list.builds.is_multiple_of(SORT_EVERY) {
+            self.sort_in_space();
+        }
+        let (cell, position) = (&self.world.cell, &self.world.particles.position);
+        if grid {
+            self.list
+                .rebuild(cell, position, &mut self.history, &mut self.team);
+        } else {
+            self.list
+                .rebuild_inner(cell, position, &mut self.history, &mut self.team);
+        }
     }
 
     /// One velocity-Verlet step; the second half kick is left pending unless
@@ -274,40 +311,36 @@ impl<L: ContactLaw> Engine<L> {
         let mut phases = self.profile.unwrap_or_default();
         let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
         let half = 0.5 * self.dt;
+        self.world.cell.advance(self.dt);
         // The thermostat acts after each half kick, so that the drift uses
         // velocities already held at the target (after the whole step only,
         // the error under shear is first order in dt). Without one, the first
-        // half kick and the drift are one pass.
-        self.world.cell.advance(self.dt);
-        if let Some(t) = &self.thermostat {
+        // half kick (and a pending one of the last step) goes with the drift.
+        let kick = if let Some(t) = &self.thermostat {
             integrate::kick(&mut self.world.particles, half, &mut self.team);
             t.apply(&mut self.world);
-            self.kick_drift(0.0);
+            0.0
+        } else if self.kick_pending {
+            self.dt
         } else {
-            // A pending half kick of the last step and this step's first one.
-            let kick = if self.kick_pending { self.dt } else { half };
-            self.kick_drift(kick);
-        }
+            half
+        };
         self.kick_pending = false;
-        clock.lap(&mut phases.integration);
-        let shear_rate = self.world.cell.shear_rate;
-        if self.list.is_stale(shear_rate) {
-            let grid = self.list.needs_grid(shear_rate);
-            if grid && self.list.builds.is_multiple_of(SORT_EVERY) {
-                self.sort_in_space();
+        let stepped = self.kick_drift_forces(kick, tally);
+        clock.lap_at(stepped.drifted, &mut phases.integration);
+        self.last = match stepped.pairs {
+            Some(pairs) => {
+                clock.lap(&mut phases.forces);
+                pairs
             }
-            let (cell, position) = (&self.world.cell, &self.world.particles.position);
-            if grid {
-                self.list
-                    .rebuild(cell, position, &mut self.history, &mut self.team);
-            } else {
-                self.list
-                    .rebuild_inner(cell, position, &mut self.history, &mut self.team);
+            None => {
+                self.rebuild_lists();
+                clock.lap(&mut phases.neighbour);
+                let pairs = self.forces(tally);
+                clock.lap(&mut phases.forces);
+                pairs
             }
-        }
-        clock.lap(&mut phases.neighbour);
-        self.last = self.forces(tally);
-        clock.lap(&mut phases.forces);
+        };
         if let Some(t) = &self.thermostat {
             integrate::kick(&mut self.world.particles, half, &mut self.team);
             t.apply(&mut self.world);
@@ -461,6 +494,23 @@ mod tests {
                 ..PairForce::default()
             }
         }
+    }
+
+    #[test]
+    fn a_sphere_moved_from_outside_meets_its_new_neighbour_at_the_next_step() {
+        let cell = LeesEdwardsCell::new(DVec3::splat(10.0), 0.0);
+        let mut p = Particles::uniform(2, 1.0, 1.0);
+        p.position = vec![DVec3::new(2.0, 5.0, 5.0), DVec3::new(7.0, 5.0, 5.0)];
+        let mut e =
+            Engine::new(Spring, World::new(p, cell), 1e-4, (0.3, 0.02), None).expect("fits");
+        e.step(false);
+        assert_eq!(e.world().particles.force[0], DVec3::ZERO);
+        // Far outside both lists' skins: only a rebuild can find the pair.
+        e.world_mut().particles.position[1] = DVec3::new(2.9, 5.0, 5.0);
+        e.step(false);
+        let f = &e.world().particles.force;
+        assert!(f[0].x < 0.0 && f[1].x == -f[0].x, "{f:?}");
+        assert!((e.pairs().max_overlap.0 - 0.1).abs() < 1e-3);
     }
 
     #[test]

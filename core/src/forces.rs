@@ -10,6 +10,7 @@ use crate::neighbour::VerletList;
 use crate::particles::Particles;
 use crate::team::{Team, lock};
 use glam::{DMat3, DVec3};
+use std::ops::Range;
 use std::sync::{Mutex, OnceLock};
 
 /// Sums over pairs from one force evaluation.
@@ -60,11 +61,10 @@ pub struct PairScratch {
     spill: Vec<Vec<(u32, DVec3)>>,
 }
 
-/// The read-only inputs of the pair loop.
+/// The read-only inputs of the pair loop, apart from the positions and
+/// velocities (which a fused pass lends out for the drift first).
 struct Inputs<'a, L> {
     law: &'a L,
-    position: &'a [DVec3],
-    velocity: &'a [DVec3],
     mass: &'a [f64],
     radius: &'a [f64],
     cell: &'a LeesEdwardsCell,
@@ -78,15 +78,8 @@ fn pairs_of(list: &VerletList, c: usize, n: usize) -> usize {
     (list.start[hi] - list.start[lo]) as usize
 }
 
-/// Zero the forces, then add every listed pair's force.
-///
-/// Rows of the half list are processed in fixed chunks of [`CHUNK`] particles,
-/// spread over the team when there is more than one. Inside a chunk, the reaction on a
-/// partner in the same chunk is added at once; a reaction on another chunk's
-/// particle is spilled, and added once all chunks are done, in chunk order:
-/// so every particle's sum runs in the same order on any number of threads.
-/// On a team, each member adds the spills onto its own particles (after a
-/// barrier), so that no thread writes another's force lines.
+/// Zero the forces, then add every listed pair's force: a [`ForcePass`] on
+/// the team, in two halves.
 pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
@@ -96,79 +89,164 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     dt: f64,
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> PairTotals {
-    let Particles {
-        position,
-        velocity,
-        force,
-        mass,
-        radius,
-        ..
-    } = particles;
-    let n = position.len();
-    let chunks = n.div_ceil(CHUNK);
-    scratch.spill.resize_with(chunks, Vec::new);
-    let inputs = Inputs {
-        law,
-        position,
-        velocity,
-        mass,
-        radius,
-        cell,
-        list,
-        dt,
-    };
-    let mut totals = PairTotals::default();
-    if team.members() == 1 {
-        let (mut f_rest, mut h_rest) = (&mut force[..], history);
-        for (c, spill) in scratch.spill.iter_mut().enumerate() {
-            let (f, fs) = f_rest.split_at_mut(CHUNK.min(f_rest.len()));
-            let (h, hs) = h_rest.split_at_mut(pairs_of(list, c, n));
-            (f_rest, h_rest) = (fs, hs);
-            totals.merge(&chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill));
+    let (position, velocity, columns) = Columns::split(particles);
+    let pass = ForcePass::<L, TALLY>::new(law, columns, (cell, list), history, dt, scratch, team);
+    team.run_in_two(&|rank| pass.rows(rank, position, velocity), &|rank| {
+        pass.add_spills(rank)
+    });
+    pass.finish(scratch)
+}
+
+/// The particle columns a [`ForcePass`] writes or reads besides positions
+/// and velocities.
+pub struct Columns<'a> {
+    /// Forces, written.
+    pub force: &'a mut [DVec3],
+    /// Masses.
+    pub mass: &'a [f64],
+    /// Radii.
+    pub radius: &'a [f64],
+}
+
+impl<'a> Columns<'a> {
+    /// The particles' positions, velocities, and the rest for a pass.
+    pub fn split(p: &'a mut Particles) -> (&'a mut [DVec3], &'a mut [DVec3], Self) {
+        let Particles {
+            position,
+            velocity,
+            force,
+            mass,
+            radius,
+            ..
+        } = p;
+        let rest = Columns {
+            force,
+            mass,
+            radius,
+        };
+        (position, velocity, rest)
+    }
+}
+
+/// A chunk's own slices: its forces, its pairs' history, its spilled
+/// reactions.
+type Part<'a, H> = (&'a mut [DVec3], &'a mut [H], Spill);
+
+/// One evaluation of the pair loop, spread over a team.
+///
+/// Rows of the half list are processed in fixed chunks of [`CHUNK`]
+/// particles, each member taking its block of chunks (see
+/// [`Team::block`]). Inside a chunk, the reaction on a partner in the same
+/// chunk is added at once; a reaction on another chunk's particle is spilled,
+/// and added once all chunks are done, in chunk order, by the member that owns
+/// the particle ([`add_spills`](Self::add_spills), after a barrier): so every
+/// particle's sum runs in the same order on any number of threads, and no
+/// thread writes another's force lines.
+pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
+    inputs: Inputs<'a, L>,
+    /// Each chunk's slices (lent out for the pass), locked by the member that
+    /// owns the chunk: nobody else touches them.
+    parts: Vec<Mutex<Part<'a, L::History>>>,
+    /// What each chunk leaves for the others, published once it is done.
+    done: Vec<OnceLock<(PairTotals, Spill)>>,
+    /// Each member's chunks.
+    blocks: Vec<Range<usize>>,
+    n: usize,
+}
+
+impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
+    /// Lend out the forces and the history for one pass, chunk by chunk.
+    pub fn new(
+        law: &'a L,
+        columns: Columns<'a>,
+        (cell, list): (&'a LeesEdwardsCell, &'a VerletList),
+        history: &'a mut [L::History],
+        dt: f64,
+        scratch: &mut PairScratch,
+        team: &Team,
+    ) -> Self {
+        let n = columns.force.len();
+        let chunks = n.div_ceil(CHUNK);
+        scratch.spill.resize_with(chunks, Vec::new);
+        let mut parts = Vec::with_capacity(chunks);
+        let mut h_rest = history;
+        for (f, spill) in columns.force.chunks_mut(CHUNK).zip(&mut scratch.spill) {
+            let (h, hs) = h_rest.split_at_mut(pairs_of(list, parts.len(), n));
+            h_rest = hs;
+            parts.push(Mutex::new((f, h, std::mem::take(spill))));
         }
-        add_spills(scratch.spill.iter(), 0..n, |j, f| force[j] -= f);
-        return totals;
+        Self {
+            inputs: Inputs {
+                law,
+                mass: columns.mass,
+                radius: columns.radius,
+                cell,
+                list,
+                dt,
+            },
+            parts,
+            done: (0..chunks).map(|_| OnceLock::new()).collect(),
+            blocks: (0..team.members()).map(|r| team.block(r, chunks)).collect(),
+            n,
+        }
     }
-    // Each chunk's force and history slices and its spill buffer (lent out
-    // for the pass), locked by the member that owns the chunk: nobody else
-    // touches them. What a chunk leaves for the others is published once it
-    // is done.
-    let mut parts = Vec::with_capacity(chunks);
-    let mut h_rest = history;
-    for (f, spill) in force.chunks_mut(CHUNK).zip(&mut scratch.spill) {
-        let (h, hs) = h_rest.split_at_mut(pairs_of(list, parts.len(), n));
-        h_rest = hs;
-        parts.push(Mutex::new((f, h, std::mem::take(spill))));
+
+    /// The chunks of member `rank`, in order.
+    pub fn chunks(&self, rank: usize) -> Range<usize> {
+        self.blocks[rank].clone()
     }
-    let done: Vec<OnceLock<(PairTotals, Spill)>> = (0..chunks).map(|_| OnceLock::new()).collect();
-    let blocks: Vec<_> = (0..team.members()).map(|r| team.block(r, chunks)).collect();
-    team.run_in_two(
-        &|rank| {
-            for c in blocks[rank].clone() {
-                let mut part = lock(&parts[c]);
-                let (f, h, spill) = &mut *part;
-                let sums = chunk::<L, TALLY>(&inputs, c * CHUNK, f, h, spill);
-                done[c]
-                    .set((sums, std::mem::take(spill)))
-                    .expect("each chunk is done once");
-            }
-        },
-        &|rank| {
-            let own = blocks[rank].clone();
-            let mut mine: Vec<_> = own.clone().map(|c| lock(&parts[c])).collect();
-            let spills = done.iter().map(|d| &published(d).1);
-            let particles = own.start * CHUNK..(own.end * CHUNK).min(n);
-            add_spills(spills, particles, |j, f| {
-                mine[j / CHUNK - own.start].0[j % CHUNK] -= f;
-            });
-        },
-    );
-    for (d, kept) in done.into_iter().zip(&mut scratch.spill) {
-        let (sums, spill) = d.into_inner().expect("every chunk is done");
-        totals.merge(&sums);
-        *kept = spill;
+
+    /// The forces of chunk `c` as they stand (before this pass: the last
+    /// pass's), for a kick on the same member before its pair loop.
+    pub fn force_of(&self, c: usize) -> std::sync::MutexGuard<'_, Part<'a, L::History>> {
+        lock(&self.parts[c])
     }
-    totals
+
+    /// First half, on member `rank`: the pair loop over its rows.
+    pub fn rows(&self, rank: usize, position: &[DVec3], velocity: &[DVec3]) {
+        for c in self.chunks(rank) {
+            let mut part = lock(&self.parts[c]);
+            let (f, h, spill) = &mut *part;
+            let sums =
+                chunk::<L, TALLY>(&self.inputs, (position, velocity), c * CHUNK, f, h, spill);
+            self.done[c]
+                .set((sums, std::mem::take(spill)))
+                .expect("each chunk is done once");
+        }
+    }
+
+    /// Second half, on member `rank` once every member is done with the
+    /// first: the spilled reactions onto its own particles.
+    pub fn add_spills(&self, rank: usize) {
+        let own = self.chunks(rank);
+        let mut mine: Vec<_> = own.clone().map(|c| lock(&self.parts[c])).collect();
+        let spills = self.done.iter().map(|d| &published(d).1);
+        let particles = own.start * CHUNK..(own.end * CHUNK).min(self.n);
+        add_spills(spills, particles, |j, f| {
+            mine[j / CHUNK - own.start].0[j % CHUNK] -= f;
+        });
+    }
+
+    /// The sums of the pass, in chunk order (nothing if the pass did not
+    /// run); the spill buffers go back to `scratch` for the next pass.
+    pub fn finish(self, scratch: &mut PairScratch) -> PairTotals {
+        let mut totals = PairTotals::default();
+        for ((d, part), kept) in self
+            .done
+            .into_iter()
+            .zip(self.parts)
+            .zip(&mut scratch.spill)
+        {
+            *kept = match d.into_inner() {
+                Some((sums, spill)) => {
+                    totals.merge(&sums);
+                    spill
+                }
+                None => part.into_inner().unwrap_or_else(|e| e.into_inner()).2,
+            };
+        }
+        totals
+    }
 }
 
 /// A chunk's reactions on other chunks' particles: `(j, f)`, to subtract.
@@ -200,12 +278,13 @@ fn published<T>(cell: &OnceLock<T>) -> &T {
 /// the chunk's own slices. The chunk's pairs are visited in one flat loop.
 fn chunk<L: ContactLaw, const TALLY: bool>(
     inp: &Inputs<'_, L>,
+    (position, velocity): (&[DVec3], &[DVec3]),
     base: usize,
     force: &mut [DVec3],
     history: &mut [L::History],
     spill: &mut Vec<(u32, DVec3)>,
 ) -> PairTotals {
-    let (position, velocity, mass, radius) = (inp.position, inp.velocity, inp.mass, inp.radius);
+    let (mass, radius) = (inp.mass, inp.radius);
     let (law, cell, list) = (inp.law, inp.cell, inp.list);
     force.fill(DVec3::ZERO);
     spill.clear();

@@ -3,10 +3,10 @@
 //! `r += v dt` (with the Lees-Edwards wrap), so that a step reads and writes
 //! the columns in two passes, not three.
 //!
-//! Both run over fixed chunks of [`CHUNK`] particles, spread over a
-//! [`Team`] when it has helpers (it decides when that pays); the
-//! per-particle arithmetic does not depend on the chunking, so neither do the
-//! results.
+//! The kick runs over fixed chunks of [`CHUNK`] particles, spread over a
+//! [`Team`] when it has helpers; the kick-drift runs on each member's rows
+//! inside the step's one job ([`fused`](crate::fused)). The per-particle
+//! arithmetic does not depend on the chunking, so neither do the results.
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::CHUNK;
@@ -29,7 +29,8 @@ pub struct Moved {
 }
 
 impl Moved {
-    fn max(self, o: Moved) -> Moved {
+    /// The larger of each.
+    pub fn max(self, o: Moved) -> Moved {
         Moved {
             displacement_sq: larger(self.displacement_sq, o.displacement_sq),
             step_sq: larger(self.step_sq, o.step_sq),
@@ -91,10 +92,18 @@ impl PerMass {
     #[inline(always)]
     fn of(&mut self, m: f64) -> f64 {
         if m != self.mass {
-            self.mass = m;
-            self.value = self.h / m;
+            self.change(m);
         }
         self.value
+    }
+
+    /// Out of line, so that the compiler keeps the branch instead of
+    /// dividing on every particle and selecting the result.
+    #[cold]
+    #[inline(never)]
+    fn change(&mut self, m: f64) {
+        self.mass = m;
+        self.value = self.h / m;
     }
 }
 
@@ -106,53 +115,20 @@ fn within(x: f64, l: f64) -> bool {
     x.to_bits() < l.to_bits()
 }
 
-/// Kick by `h` (zero for none), then drift every particle by `dt`, wrap it
-/// into the cell and add its peculiar displacement to `displacement`.
+/// Kick by `h` (zero for none), then drift each of these rows by `dt`, wrap
+/// it into the cell and add its peculiar displacement to `d`; the largest
+/// movements. (On the team, [`fused`](crate::fused) runs it on each member's
+/// rows.)
 ///
 /// The peculiar displacement takes the mean flow at the mid-step height,
 /// `dr_x - shear_rate (y + dy/2) dt`.
-pub fn kick_drift(
-    p: &mut Particles,
-    displacement: &mut [DVec3],
-    cell: &LeesEdwardsCell,
-    (h, dt): (f64, f64),
-    team: &mut Team,
-) -> Moved {
-    let Particles {
-        position,
-        velocity,
-        force,
-        mass,
-        ..
-    } = p;
-    let rows = |((r, v), (d, (f, m))): RowsMut<'_>| kick_drift_rows(r, v, d, f, m, cell, h, dt);
-    if team.members() > 1 {
-        let items = position
-            .chunks_mut(CHUNK)
-            .zip(velocity.chunks_mut(CHUNK))
-            .zip(
-                displacement
-                    .chunks_mut(CHUNK)
-                    .zip(force.chunks(CHUNK).zip(mass.chunks(CHUNK))),
-            )
-            .collect();
-        team.map(items, rows)
-            .into_iter()
-            .fold(Moved::default(), Moved::max)
-    } else {
-        rows(((position, velocity), (displacement, (force, mass))))
-    }
-}
-
-/// The columns of one chunk: position, velocity, displacement, force, mass.
-type RowsMut<'a> = (
-    (&'a mut [DVec3], &'a mut [DVec3]),
-    (&'a mut [DVec3], (&'a [DVec3], &'a [f64])),
-);
-
-#[inline(always)]
+///
+/// Not inlined: compiled on its own, the loop keeps its values in registers
+/// (inlined into the step's job it spilled them to the stack, and a
+/// kick-drift at N = 8000 took 40 us instead of 30).
+#[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn kick_drift_rows(
+pub fn kick_drift_rows(
     r: &mut [DVec3],
     v: &mut [DVec3],
     d: &mut [DVec3],
@@ -235,38 +211,38 @@ mod tests {
     }
 
     #[test]
-    fn fused_pass_equals_kick_then_drift_serial_and_parallel() {
+    fn kick_drift_equals_kick_then_drift() {
         let mut cell = LeesEdwardsCell::new(DVec3::new(30.0, 20.0, 25.0), 2.0);
         cell.offset = 7.3;
-        for (n, members) in [100, 3 * PARALLEL_MIN + 17]
-            .into_iter()
-            .flat_map(|n| [(n, 1), (n, 2)])
-        {
-            let mut fused = spheres(n, &cell);
-            let mut plain = fused.clone();
-            let mut d_fused = vec![DVec3::splat(0.01); n];
-            let mut d_plain = d_fused.clone();
-            let moved = kick_drift(
-                &mut fused,
-                &mut d_fused,
-                &cell,
-                (0.05, 0.1),
-                &mut Team::new(members),
-            );
-            by_hand(&mut plain, &mut d_plain, &cell, 0.05, 0.1);
-            for i in 0..n {
-                assert!((fused.position[i] - plain.position[i]).length() < 1e-12);
-                assert!((fused.velocity[i] - plain.velocity[i]).length() < 1e-12);
-                assert!((d_fused[i] - d_plain[i]).length() < 1e-12);
-            }
-            let inside = |r: &DVec3| r.cmpge(DVec3::ZERO).all() && r.cmplt(cell.length).all();
-            assert!(fused.position.iter().all(inside));
-            let most = d_plain
-                .iter()
-                .map(|d| d.length_squared())
-                .fold(0.0, f64::max);
-            assert_eq!(moved.displacement_sq, most);
+        let n = 300;
+        let mut fused = spheres(n, &cell);
+        let mut plain = fused.clone();
+        let mut d_fused = vec![DVec3::splat(0.01); n];
+        let mut d_plain = d_fused.clone();
+        let p = &mut fused;
+        let moved = kick_drift_rows(
+            &mut p.position,
+            &mut p.velocity,
+            &mut d_fused,
+            &p.force,
+            &p.mass,
+            &cell,
+            0.05,
+            0.1,
+        );
+        by_hand(&mut plain, &mut d_plain, &cell, 0.05, 0.1);
+        for i in 0..n {
+            assert!((fused.position[i] - plain.position[i]).length() < 1e-12);
+            assert!((fused.velocity[i] - plain.velocity[i]).length() < 1e-12);
+            assert!((d_fused[i] - d_plain[i]).length() < 1e-12);
         }
+        let inside = |r: &DVec3| r.cmpge(DVec3::ZERO).all() && r.cmplt(cell.length).all();
+        assert!(fused.position.iter().all(inside));
+        let most = d_plain
+            .iter()
+            .map(|d| d.length_squared())
+            .fold(0.0, f64::max);
+        assert_eq!(moved.displacement_sq, most);
     }
 
     #[test]

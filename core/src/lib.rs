@@ -19,6 +19,7 @@ pub mod config;
 pub mod engine;
 pub mod error;
 pub mod forces;
+pub mod fused;
 pub mod initial;
 pub mod integrate;
 pub mod law;

@@ -98,6 +98,10 @@ pub struct VerletList {
     pub builds: u64,
     /// How many times the inner list has been built.
     pub inner_builds: u64,
+    /// Set by [`invalidate`](Self::invalidate): the particles were moved
+    /// from outside, so both lists must be built anew.
+    #[serde(default)]
+    pub invalid: bool,
 }
 
 impl VerletList {
@@ -163,18 +167,35 @@ impl VerletList {
     /// `2D + shear_rate * T * (across + 2D)`: their own motion plus the mean
     /// flow across their y-separation.
     fn epoch_bound(&self, shear_rate: f64, across: f64) -> f64 {
-        let d_max = self.largest_displacement_sq.sqrt();
-        2.0 * d_max + shear_rate.abs() * self.age * (across + 2.0 * d_max)
+        Self::bound(self.largest_displacement_sq, self.age, shear_rate, across)
+    }
+
+    /// [`epoch_bound`](Self::epoch_bound) for a given `D^2` and `T`.
+    fn bound(largest_displacement_sq: f64, age: f64, shear_rate: f64, across: f64) -> f64 {
+        let d_max = largest_displacement_sq.sqrt();
+        2.0 * d_max + shear_rate.abs() * age * (across + 2.0 * d_max)
     }
 
     /// True when some pair outside the inner list may have come within the
     /// interaction range since its last build (the pair's y-separation is
     /// below `r_c + 2D` while it approaches).
     pub fn is_stale(&self, shear_rate: f64) -> bool {
-        if self.start.is_empty() {
+        self.stale_after(self.largest_displacement_sq, self.age, shear_rate)
+    }
+
+    /// [`is_stale`](Self::is_stale) once the largest squared displacement
+    /// and the age have become the given ones (for a pass that moves the
+    /// particles while the list is lent out).
+    pub fn stale_after(&self, largest_displacement_sq: f64, age: f64, shear_rate: f64) -> bool {
+        if self.start.is_empty() || self.invalid {
             return true;
         }
-        let bound = self.epoch_bound(shear_rate, self.interaction_range);
+        let bound = Self::bound(
+            largest_displacement_sq,
+            age,
+            shear_rate,
+            self.interaction_range,
+        );
         // Written so that a NaN bound (e.g. after `invalidate`) counts as stale.
         bound >= self.inner_skin || bound.is_nan()
     }
@@ -186,16 +207,17 @@ impl VerletList {
     /// below `r_c + skin`), so the outer list serves while that sum stays below
     /// `skin - inner_skin`.
     pub fn needs_grid(&self, shear_rate: f64) -> bool {
-        if self.outer_start.is_empty() {
+        if self.outer_start.is_empty() || self.invalid {
             return true;
         }
         let drift = self.outer_drift + self.epoch_bound(shear_rate, self.list_range());
         drift > self.skin - self.inner_skin || drift.is_nan()
     }
 
-    /// Force a rebuild at the next check (histories of listed pairs are kept).
+    /// Force a rebuild, outer list included, at the next check (histories
+    /// of listed pairs are kept).
     pub fn invalidate(&mut self) {
-        self.largest_displacement_sq = f64::INFINITY;
+        self.invalid = true;
     }
 
     /// Rebuild both lists from the positions, carrying each surviving pair's
@@ -218,6 +240,7 @@ impl VerletList {
         (self.outer_start, self.outer_partner) = (outer.start, outer.partner);
         self.outer_drift = 0.0;
         self.builds += 1;
+        self.invalid = false;
         self.filter_inner(cell, position, history, team);
     }
 

@@ -162,28 +162,122 @@ impl Team {
     /// If `first` panics anywhere, no member runs `then`, and the panic is
     /// raised here.
     pub fn run_in_two(&mut self, first: &(dyn Fn(usize) + Sync), then: &(dyn Fn(usize) + Sync)) {
+        self.run_phases(&[
+            &|rank| {
+                first(rank);
+                true
+            },
+            &|rank| {
+                then(rank);
+                true
+            },
+        ]);
+    }
+
+    /// One job in phases with a barrier between them: `phases[k](rank)` runs
+    /// on every member once every member is done with phase `k - 1`. When a
+    /// phase returns `false` or panics on any member, no member runs the
+    /// phases after it (so members agree on where the job ends); a panic is
+    /// raised here.
+    pub fn run_phases(&mut self, phases: &[&(dyn Fn(usize) -> bool + Sync)]) {
         if self.helpers.is_empty() {
-            first(0);
-            then(0);
+            for phase in phases {
+                if !phase(0) {
+                    return;
+                }
+            }
             return;
         }
         let m = self.members();
         let arrived = AtomicUsize::new(0);
-        let failed = AtomicBool::new(false);
+        // The first phase that any member ended (a member still at an
+        // earlier barrier must not take a later phase's end for its own).
+        let last_phase = AtomicUsize::new(usize::MAX);
         self.run(&|rank| {
-            let done = catch_unwind(AssertUnwindSafe(|| first(rank)));
-            if done.is_err() {
-                failed.store(true, Ordering::Release);
-            }
-            // Every member arrives, also after a panic, so none waits forever.
-            arrived.fetch_add(1, Ordering::AcqRel);
-            wait_until(|| arrived.load(Ordering::Acquire) == m);
-            match done {
-                Err(p) => resume_unwind(p),
-                Ok(()) if !failed.load(Ordering::Acquire) => then(rank),
-                Ok(()) => {}
+            for (k, phase) in phases.iter().enumerate() {
+                let done = catch_unwind(AssertUnwindSafe(|| phase(rank)));
+                if !matches!(done, Ok(true)) {
+                    last_phase.fetch_min(k, Ordering::AcqRel);
+                }
+                if k + 1 < phases.len() {
+                    // Every member arrives, also after a panic, so none waits
+                    // forever.
+                    arrived.fetch_add(1, Ordering::AcqRel);
+                    wait_until(|| arrived.load(Ordering::Acquire) >= m * (k + 1));
+                }
+                if let Err(p) = done {
+                    resume_unwind(p);
+                }
+                if last_phase.load(Ordering::Acquire) <= k {
+                    return;
+                }
             }
         });
+    }
+
+    /// A job in phases over `columns` of equal length, cut into chunks of
+    /// `unit` rows: in the first phase, `own(rank, rows)` gets member
+    /// `rank`'s block of chunks (see [`block`](Self::block)) of every column
+    /// to write; in each later phase, `after[k](rank, whole)` gets every
+    /// column whole, to read (what all members wrote is there: a barrier
+    /// comes between the phases). An `after` phase returning `false` ends the
+    /// job as in [`run_phases`](Self::run_phases).
+    ///
+    /// This lends each member its own rows of columns that every member reads
+    /// whole right after, within one job (a drift, then a pair loop over the
+    /// moved positions), without a second job.
+    pub fn run_lending<T: Send + Sync, const K: usize>(
+        &mut self,
+        columns: [&mut [T]; K],
+        unit: usize,
+        own: &(dyn Fn(usize, [&mut [T]; K]) + Sync),
+        after: &[&Reader<'_, T, K>],
+    ) {
+        let len = columns.first().map_or(0, |c| c.len());
+        assert!(
+            columns.iter().all(|c| c.len() == len),
+            "lent columns differ in length"
+        );
+        let (m, chunks) = (self.members(), len.div_ceil(unit.max(1)));
+        let lent = Lent {
+            start: columns.map(|c| c.as_mut_ptr()),
+            len,
+        };
+        let lent = &lent;
+        let first = |rank: usize| {
+            let b = block(rank, m, chunks);
+            let rows = (b.start * unit).min(len)..(b.end * unit).min(len);
+            // SAFETY: the rows of different members are disjoint (their
+            // blocks are) and within the columns, which `lent` borrows
+            // mutably for this call; no whole view exists in this phase, and
+            // the slices cannot outlive the call of `own`.
+            own(
+                rank,
+                lent.start.map(|p| unsafe {
+                    std::slice::from_raw_parts_mut(p.add(rows.start), rows.len())
+                }),
+            );
+            true
+        };
+        let later: Vec<_> = after
+            .iter()
+            .map(|phase| {
+                move |rank: usize| {
+                    // SAFETY: every member is past the first phase (the
+                    // barrier of `run_phases`), so no mutable view exists;
+                    // the slices cannot outlive the call of `phase`.
+                    phase(
+                        rank,
+                        lent.start.map(|p| unsafe {
+                            std::slice::from_raw_parts(p.cast_const(), lent.len)
+                        }),
+                    )
+                }
+            })
+            .collect();
+        let mut phases: Vec<&(dyn Fn(usize) -> bool + Sync)> = vec![&first];
+        phases.extend(later.iter().map(|p| p as &(dyn Fn(usize) -> bool + Sync)));
+        self.run_phases(&phases);
     }
 
     /// `work(item)` for every item, each member taking one contiguous block
@@ -219,6 +313,20 @@ impl Team {
             .collect()
     }
 }
+
+/// A later phase of [`Team::run_lending`]: reads the lent columns whole.
+pub type Reader<'a, T, const K: usize> = dyn Fn(usize, [&[T]; K]) -> bool + Sync + 'a;
+
+/// The columns of [`Team::run_lending`], as pointers to their first rows.
+struct Lent<T, const K: usize> {
+    start: [*mut T; K],
+    len: usize,
+}
+
+// SAFETY: members write only their own rows, and read whole columns only
+// after every member has stopped writing (see `Team::run_lending`); `T: Send`
+// for the writes from other threads, `T: Sync` for the shared reads.
+unsafe impl<T: Send + Sync, const K: usize> Sync for Lent<T, K> {}
 
 /// An item of [`Team::map`] before and after its work.
 enum Slot<I, R> {
@@ -396,6 +504,75 @@ mod tests {
         assert_eq!(second.load(Ordering::Relaxed), 0);
         team.run_in_two(&|_| {}, &then);
         assert_eq!(second.load(Ordering::Relaxed), 2);
+    }
+
+    #[test]
+    fn phases_wait_for_the_slowest_member_and_stop_together() {
+        for members in [1, 2, 3] {
+            let mut team = Team::new(members);
+            for round in 0..30 {
+                // Each member counts the phases it ran; member 0 is late in
+                // every phase of some rounds, so that the others run ahead to
+                // the next barrier (and, in phase 1, end the job) before it
+                // has even left the last one.
+                let ran: Vec<AtomicUsize> = (0..members).map(|_| AtomicUsize::new(0)).collect();
+                let step = |k: usize| {
+                    let ran = &ran;
+                    move |rank: usize| {
+                        if rank == 0 && round % 3 == 0 {
+                            std::thread::sleep(Duration::from_micros(300));
+                        }
+                        // Every member has finished the phases before this one.
+                        assert!(ran.iter().all(|r| r.load(Ordering::Acquire) >= k));
+                        ran[rank].fetch_add(1, Ordering::AcqRel);
+                        // Phase 1 ends the job on the last member only.
+                        !(k == 1 && rank == members - 1 && round % 2 == 0)
+                    }
+                };
+                let (p0, p1, p2) = (step(0), step(1), step(2));
+                team.run_phases(&[&p0, &p1, &p2]);
+                let expect = if round % 2 == 0 { 2 } else { 3 };
+                for r in &ran {
+                    assert_eq!(r.load(Ordering::Relaxed), expect, "{members} {round}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lent_rows_written_by_each_member_are_read_whole_by_all() {
+        for members in [1, 2, 3] {
+            let mut team = Team::new(members);
+            for n in [0, 5, 64, 1000] {
+                let (mut a, mut b) = (vec![0usize; n], vec![0usize; n]);
+                let sums: Vec<AtomicUsize> = (0..members).map(|_| AtomicUsize::new(0)).collect();
+                let block = |rank: usize| block(rank, members, n.div_ceil(16));
+                team.run_lending(
+                    [&mut a, &mut b],
+                    16,
+                    &|rank, [a, b]| {
+                        let first = block(rank).start * 16;
+                        assert_eq!(a.len(), (block(rank).end * 16).min(n).saturating_sub(first));
+                        for (k, (a, b)) in a.iter_mut().zip(b).enumerate() {
+                            (*a, *b) = (first + k, rank);
+                        }
+                    },
+                    &[&|rank, [a, b]| {
+                        assert!(a.iter().enumerate().all(|(k, &x)| x == k));
+                        assert!(
+                            b.iter()
+                                .enumerate()
+                                .all(|(k, &r)| block(r).contains(&(k / 16)))
+                        );
+                        sums[rank].store(a.iter().sum(), Ordering::Relaxed);
+                        true
+                    }],
+                );
+                for s in &sums {
+                    assert_eq!(s.load(Ordering::Relaxed), n * n.saturating_sub(1) / 2);
+                }
+            }
+        }
     }
 
     #[test]
