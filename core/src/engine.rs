@@ -267,6 +267,7 @@ impl<L: ContactLaw> Engine<L> {
             fused::kick_drift_forces::<L, false>
         };
         let age = self.list.age + self.dt;
+        let fresh = std::mem::take(&mut self.list.fresh);
         let mut displacement = std::mem::take(&mut self.list.displacement);
         let w = &mut self.world;
         let (list, shear_rate) = (&self.list, w.cell.shear_rate);
@@ -274,7 +275,7 @@ impl<L: ContactLaw> Engine<L> {
             &self.law,
             &mut w.particles,
             (&w.cell, list),
-            &mut displacement,
+            (&mut displacement, fresh),
             &mut self.history,
             (h, self.dt),
             &|moved| list.stale_after(moved.displacement_sq, age, shear_rate),

@@ -41,13 +41,14 @@ pub struct Stepped {
 /// [`forces::accumulate`](crate::forces::accumulate)).
 ///
 /// `displacement` is the list's peculiar-displacement column, lent out here
-/// because the pair loop reads the rest of the list.
+/// because the pair loop reads the rest of the list, and whether its entries
+/// count as zero (see [`VerletList::fresh`]).
 #[allow(clippy::too_many_arguments)]
 pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
     (cell, list): (&LeesEdwardsCell, &VerletList),
-    displacement: &mut [DVec3],
+    (displacement, fresh): (&mut [DVec3], bool),
     history: &mut [L::History],
     (h, dt): (f64, f64),
     stale: &(dyn Fn(Moved) -> bool + Sync),
@@ -76,7 +77,16 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
                 let part = pass.force_of(c);
                 let (r, v, d) = (&mut r[rows.clone()], &mut v[rows.clone()], &mut d[rows]);
                 let m = &mass[c * CHUNK..];
-                most = most.max(integrate::kick_drift_rows(r, v, d, part.0, m, cell, h, dt));
+                most = most.max(integrate::kick_drift_rows(
+                    r,
+                    v,
+                    (d, fresh),
+                    part.0,
+                    m,
+                    cell,
+                    h,
+                    dt,
+                ));
             }
             moved[rank].set(most).expect("one drift per member");
             if rank == 0 {

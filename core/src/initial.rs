@@ -152,12 +152,14 @@ fn remove_overlaps(
             return Ok(());
         }
         let mut zero = DVec3::ZERO;
-        for ((r, p), d) in pos.iter_mut().zip(&push).zip(list.displacement.iter_mut()) {
+        let mut most = list.largest_displacement_sq;
+        for ((r, p), d) in pos.iter_mut().zip(&push).zip(list.displacements()) {
             *r += *p;
             *d += *p;
             still.wrap(r, &mut zero);
-            list.largest_displacement_sq = list.largest_displacement_sq.max(d.length_squared());
+            most = most.max(d.length_squared());
         }
+        list.largest_displacement_sq = most;
     }
     Err(ConfigError::Unrunnable(format!(
         "initial state: overlap removal did not converge in {max_sweeps} sweeps (largest overlap \

@@ -116,8 +116,8 @@ fn within(x: f64, l: f64) -> bool {
 }
 
 /// Kick by `h` (zero for none), then drift each of these rows by `dt`, wrap
-/// it into the cell and add its peculiar displacement to `d`; the largest
-/// movements. (On the team, [`fused`](crate::fused) runs it on each member's
+/// it into the cell and add its peculiar displacement to `d` (or store it
+/// there, if `fresh`: the entries count as zero); the largest movements. (On the team, [`fused`](crate::fused) runs it on each member's
 /// rows.)
 ///
 /// The peculiar displacement takes the mean flow at the mid-step height,
@@ -131,7 +131,7 @@ fn within(x: f64, l: f64) -> bool {
 pub fn kick_drift_rows(
     r: &mut [DVec3],
     v: &mut [DVec3],
-    d: &mut [DVec3],
+    (d, fresh): (&mut [DVec3], bool),
     f: &[DVec3],
     m: &[f64],
     cell: &LeesEdwardsCell,
@@ -152,7 +152,7 @@ pub fn kick_drift_rows(
         let step = vi * dt;
         let mut peculiar = step;
         peculiar.x -= flow * (ri.y + 0.5 * step.y);
-        let di = d[i] + peculiar;
+        let di = if fresh { peculiar } else { d[i] + peculiar };
         let moved_to = ri + step;
         r[i] = moved_to;
         v[i] = vi;
@@ -211,38 +211,41 @@ mod tests {
     }
 
     #[test]
-    fn kick_drift_equals_kick_then_drift() {
+    fn kick_drift_equals_kick_then_drift_from_old_or_fresh_displacements() {
         let mut cell = LeesEdwardsCell::new(DVec3::new(30.0, 20.0, 25.0), 2.0);
         cell.offset = 7.3;
         let n = 300;
-        let mut fused = spheres(n, &cell);
-        let mut plain = fused.clone();
-        let mut d_fused = vec![DVec3::splat(0.01); n];
-        let mut d_plain = d_fused.clone();
-        let p = &mut fused;
-        let moved = kick_drift_rows(
-            &mut p.position,
-            &mut p.velocity,
-            &mut d_fused,
-            &p.force,
-            &p.mass,
-            &cell,
-            0.05,
-            0.1,
-        );
-        by_hand(&mut plain, &mut d_plain, &cell, 0.05, 0.1);
-        for i in 0..n {
-            assert!((fused.position[i] - plain.position[i]).length() < 1e-12);
-            assert!((fused.velocity[i] - plain.velocity[i]).length() < 1e-12);
-            assert!((d_fused[i] - d_plain[i]).length() < 1e-12);
+        for fresh in [false, true] {
+            let mut fused = spheres(n, &cell);
+            let mut plain = fused.clone();
+            let mut d_fused = vec![DVec3::splat(0.01); n];
+            // Fresh entries count as zero, whatever they hold.
+            let mut d_plain = vec![DVec3::splat(if fresh { 0.0 } else { 0.01 }); n];
+            let p = &mut fused;
+            let moved = kick_drift_rows(
+                &mut p.position,
+                &mut p.velocity,
+                (&mut d_fused, fresh),
+                &p.force,
+                &p.mass,
+                &cell,
+                0.05,
+                0.1,
+            );
+            by_hand(&mut plain, &mut d_plain, &cell, 0.05, 0.1);
+            for i in 0..n {
+                assert!((fused.position[i] - plain.position[i]).length() < 1e-12);
+                assert!((fused.velocity[i] - plain.velocity[i]).length() < 1e-12);
+                assert!((d_fused[i] - d_plain[i]).length() < 1e-12, "{fresh} {i}");
+            }
+            let inside = |r: &DVec3| r.cmpge(DVec3::ZERO).all() && r.cmplt(cell.length).all();
+            assert!(fused.position.iter().all(inside));
+            let most = d_plain
+                .iter()
+                .map(|d| d.length_squared())
+                .fold(0.0, f64::max);
+            assert_eq!(moved.displacement_sq, most);
         }
-        let inside = |r: &DVec3| r.cmpge(DVec3::ZERO).all() && r.cmplt(cell.length).all();
-        assert!(fused.position.iter().all(inside));
-        let most = d_plain
-            .iter()
-            .map(|d| d.length_squared())
-            .fold(0.0, f64::max);
-        assert_eq!(moved.displacement_sq, most);
     }
 
     #[test]

@@ -84,8 +84,15 @@ pub struct VerletList {
     pub outer_start: Vec<u32>,
     /// Partners of each outer row.
     pub outer_partner: Vec<u32>,
-    /// Peculiar displacement of each particle since the last inner build.
+    /// Peculiar displacement of each particle since the last inner build,
+    /// unless [`fresh`](Self::fresh).
     pub displacement: Vec<DVec3>,
+    /// Set by an inner build instead of zeroing `displacement` (at N = 64000
+    /// that took 83 us per build, serial): the entries count as zero, and
+    /// the next drift overwrites them. See
+    /// [`displacements`](Self::displacements).
+    #[serde(default)]
+    pub fresh: bool,
     /// Largest squared entry of `displacement`, kept up to date by whoever
     /// moves the particles.
     pub largest_displacement_sq: f64,
@@ -214,6 +221,14 @@ impl VerletList {
         drift > self.skin - self.inner_skin || drift.is_nan()
     }
 
+    /// The displacements to add to, zeroed first if [`fresh`](Self::fresh).
+    pub fn displacements(&mut self) -> &mut [DVec3] {
+        if std::mem::take(&mut self.fresh) {
+            self.displacement.fill(DVec3::ZERO);
+        }
+        &mut self.displacement
+    }
+
     /// Force a rebuild, outer list included, at the next check (histories
     /// of listed pairs are kept).
     pub fn invalidate(&mut self) {
@@ -237,7 +252,7 @@ impl VerletList {
             old: None,
         }
         .all_rows(&Candidates::Grid(&grid), team);
-        (self.outer_start, self.outer_partner) = (outer.start, outer.partner);
+        join(&outer, &mut self.outer_start, &mut self.outer_partner, None);
         self.outer_drift = 0.0;
         self.builds += 1;
         self.invalid = false;
@@ -279,12 +294,10 @@ impl VerletList {
             &Candidates::Rows(&self.outer_start, &self.outer_partner),
             team,
         );
-        self.start = inner.start;
-        self.partner = inner.partner;
-        self.owner = inner.owner;
-        *history = inner.history;
-        self.displacement.clear();
+        let carried = Some((&mut self.owner, history));
+        join(&inner, &mut self.start, &mut self.partner, carried);
         self.displacement.resize(n, DVec3::ZERO);
+        self.fresh = true;
         self.largest_displacement_sq = 0.0;
         self.age = 0.0;
         self.inner_builds += 1;
@@ -360,13 +373,35 @@ struct Rows<H> {
     history: Vec<H>,
 }
 
-/// A whole list: row starts, partners, each pair's row, histories (see the
-/// fields of [`VerletList`]).
-struct Joined<H> {
-    start: Vec<u32>,
-    partner: Vec<u32>,
-    owner: Vec<u32>,
-    history: Vec<H>,
+/// Join the chunks' rows into a whole list: row starts, partners, and, when
+/// asked, each pair's row and histories (see the fields of [`VerletList`]).
+/// The vectors are refilled, not replaced: a list of 64000 spheres spans
+/// hundreds of pages, and fresh ones cost a page fault each on first touch
+/// (measured: the join took 62-78 us per inner build at N = 64000, most of it
+/// that).
+fn join<H: Copy + Default>(
+    chunks: &[Rows<H>],
+    start: &mut Vec<u32>,
+    partner: &mut Vec<u32>,
+    carried: Option<(&mut Vec<u32>, &mut Vec<H>)>,
+) {
+    start.clear();
+    start.push(0);
+    partner.clear();
+    for c in chunks {
+        let base = partner.len() as u32;
+        start.extend(c.end.iter().map(|e| base + e));
+        partner.extend_from_slice(&c.partner);
+    }
+    if let Some((owner, history)) = carried {
+        owner.clear();
+        history.clear();
+        for c in chunks {
+            owner.extend_from_slice(&c.owner);
+            history.extend_from_slice(&c.history);
+        }
+        history.resize(partner.len(), H::default());
+    }
 }
 
 /// Where the candidate partners of a row come from.
@@ -387,35 +422,15 @@ struct RowSearch<'a, H> {
 }
 
 impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
-    /// Every row, in fixed chunks (spread over the team when there are many), joined.
-    fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> Joined<H> {
+    /// Every row, in fixed chunks (spread over the team when there are many).
+    fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> Vec<Rows<H>> {
         let n = self.position.len();
-        let chunks: Vec<Rows<H>> = if team.members() > 1 {
+        if team.members() > 1 {
             team.map((0..n.div_ceil(CHUNK)).collect(), |c| {
                 self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from)
             })
         } else {
             vec![self.rows(0..n, from)]
-        };
-        let pairs = chunks.iter().map(|c| c.partner.len()).sum();
-        let mut start = Vec::with_capacity(n + 1);
-        start.push(0u32);
-        let mut partner = Vec::with_capacity(pairs);
-        let mut owner = Vec::with_capacity(pairs);
-        let mut history = Vec::with_capacity(pairs);
-        for c in &chunks {
-            let base = partner.len() as u32;
-            start.extend(c.end.iter().map(|e| base + e));
-            partner.extend_from_slice(&c.partner);
-            owner.extend_from_slice(&c.owner);
-            history.extend_from_slice(&c.history);
-        }
-        history.resize(pairs, H::default());
-        Joined {
-            start,
-            partner,
-            owner,
-            history,
         }
     }
 
