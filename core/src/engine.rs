@@ -279,6 +279,7 @@ impl<L: ContactLaw> Engine<L> {
             &mut self.history,
             (h, self.dt),
             &|moved| list.stale_after(moved.displacement_sq, age, shear_rate),
+            self.profile.is_some(),
             (&mut self.scratch, &mut self.team),
         );
         self.list.displacement = displacement;
@@ -328,7 +329,9 @@ impl<L: ContactLaw> Engine<L> {
         };
         self.kick_pending = false;
         let stepped = self.kick_drift_forces(kick, tally);
-        clock.lap_at(stepped.drifted, &mut phases.integration);
+        if let Some(drifted) = stepped.drifted {
+            clock.lap_at(drifted, &mut phases.integration);
+        }
         self.last = match stepped.pairs {
             Some(pairs) => {
                 clock.lap(&mut phases.forces);

@@ -8,7 +8,7 @@ use crate::cell::LeesEdwardsCell;
 use crate::law::{ContactLaw, PairState};
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
-use crate::team::{Team, lock};
+use crate::team::{Team, block, lock};
 use glam::{DMat3, DVec3};
 use std::ops::Range;
 use std::sync::{Mutex, OnceLock};
@@ -136,7 +136,7 @@ type Part<'a, H> = (&'a mut [DVec3], &'a mut [H], Spill);
 ///
 /// Rows of the half list are processed in fixed chunks of [`CHUNK`]
 /// particles, each member taking its block of chunks (see
-/// [`Team::block`]). Inside a chunk, the reaction on a partner in the same
+/// [`block`]). Inside a chunk, the reaction on a partner in the same
 /// chunk is added at once; a reaction on another chunk's particle is spilled,
 /// and added once all chunks are done, in chunk order, by the member that owns
 /// the particle ([`add_spills`](Self::add_spills), after a barrier): so every
@@ -149,8 +149,8 @@ pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
     parts: Vec<Mutex<Part<'a, L::History>>>,
     /// What each chunk leaves for the others, published once it is done.
     done: Vec<OnceLock<(PairTotals, Spill)>>,
-    /// Each member's chunks.
-    blocks: Vec<Range<usize>>,
+    /// Members of the team (each takes its [`block`] of chunks).
+    members: usize,
     n: usize,
 }
 
@@ -186,14 +186,14 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
             },
             parts,
             done: (0..chunks).map(|_| OnceLock::new()).collect(),
-            blocks: (0..team.members()).map(|r| team.block(r, chunks)).collect(),
+            members: team.members(),
             n,
         }
     }
 
     /// The chunks of member `rank`, in order.
     pub fn chunks(&self, rank: usize) -> Range<usize> {
-        self.blocks[rank].clone()
+        block(rank, self.members, self.done.len())
     }
 
     /// The forces of chunk `c` as they stand (before this pass: the last
@@ -218,6 +218,9 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
     /// Second half, on member `rank` once every member is done with the
     /// first: the spilled reactions onto its own particles.
     pub fn add_spills(&self, rank: usize) {
+        if self.done.iter().all(|d| published(d).1.is_empty()) {
+            return;
+        }
         let own = self.chunks(rank);
         let mut mine: Vec<_> = own.clone().map(|c| lock(&self.parts[c])).collect();
         let spills = self.done.iter().map(|d| &published(d).1);

@@ -20,8 +20,9 @@ use crate::law::ContactLaw;
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
 use crate::team::Team;
+use crate::team::lock;
 use glam::DVec3;
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 /// What a fused step did.
@@ -32,8 +33,9 @@ pub struct Stepped {
     /// The pair sums, or `None` when the list went stale and the pair loop
     /// did not run.
     pub pairs: Option<PairTotals>,
-    /// When the calling thread finished its drift (for the phase timings).
-    pub drifted: Instant,
+    /// When the calling thread finished its drift, if `timed` (for the phase
+    /// timings).
+    pub drifted: Option<Instant>,
 }
 
 /// Kick by `h` and drift by `dt` (as [`integrate::kick_drift_rows`]), then, unless
@@ -52,19 +54,17 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
     history: &mut [L::History],
     (h, dt): (f64, f64),
     stale: &(dyn Fn(Moved) -> bool + Sync),
+    timed: bool,
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> Stepped {
     let (position, velocity, columns) = Columns::split(particles);
     let (n, mass) = (position.len(), columns.mass);
     let pass = ForcePass::<L, TALLY>::new(law, columns, (cell, list), history, dt, scratch, team);
-    let moved: Vec<OnceLock<Moved>> = (0..team.members()).map(|_| OnceLock::new()).collect();
+    // Each member's largest movements folded in (the largest of all does
+    // not depend on the order).
+    let moved = Mutex::new(Moved::default());
     let drifted = OnceLock::new();
-    let all_moved = || {
-        moved
-            .iter()
-            .map(|m| *m.get().expect("every member has drifted"))
-            .fold(Moved::default(), Moved::max)
-    };
+    let all_moved = || *lock(&moved);
     team.run_lending(
         [position, velocity, displacement],
         CHUNK,
@@ -88,8 +88,10 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
                     dt,
                 ));
             }
-            moved[rank].set(most).expect("one drift per member");
-            if rank == 0 {
+            let mut all = lock(&moved);
+            *all = all.max(most);
+            drop(all);
+            if rank == 0 && timed {
                 let _ = drifted.set(Instant::now());
             }
         },
@@ -112,6 +114,6 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
     Stepped {
         moved,
         pairs: (!stale(moved)).then_some(totals),
-        drifted: drifted.into_inner().unwrap_or_else(Instant::now),
+        drifted: drifted.into_inner(),
     }
 }

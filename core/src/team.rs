@@ -150,12 +150,6 @@ impl Team {
         }
     }
 
-    /// The items of `n` that member `rank` of this team takes: those with
-    /// `k * members / n == rank`, a contiguous block (see the module notes).
-    pub fn block(&self, rank: usize, n: usize) -> Range<usize> {
-        block(rank, self.members(), n)
-    }
-
     /// `first(rank)` on every member, then, once every member is done with
     /// it, `then(rank)` on every member: one job with a barrier inside, for a
     /// pass whose second half reads what all members wrote in the first.
@@ -217,7 +211,7 @@ impl Team {
 
     /// A job in phases over `columns` of equal length, cut into chunks of
     /// `unit` rows: in the first phase, `own(rank, rows)` gets member
-    /// `rank`'s block of chunks (see [`block`](Self::block)) of every column
+    /// `rank`'s block of chunks (see [`block`]) of every column
     /// to write; in each later phase, `after[k](rank, whole)` gets every
     /// column whole, to read (what all members wrote is there: a barrier
     /// comes between the phases). An `after` phase returning `false` ends the
@@ -238,6 +232,18 @@ impl Team {
             columns.iter().all(|c| c.len() == len),
             "lent columns differ in length"
         );
+        if self.helpers.is_empty() {
+            // The caller alone: nothing to lend.
+            let mut columns = columns;
+            own(0, columns.each_mut().map(|c| &mut **c));
+            let whole = columns.each_ref().map(|c| &**c);
+            for phase in after {
+                if !phase(0, whole) {
+                    return;
+                }
+            }
+            return;
+        }
         let (m, chunks) = (self.members(), len.div_ceil(unit.max(1)));
         let lent = Lent {
             start: columns.map(|c| c.as_mut_ptr()),
@@ -356,8 +362,9 @@ pub fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Items `k` of `n` with `k * m / n == rank`.
-fn block(rank: usize, m: usize, n: usize) -> Range<usize> {
+/// The items of `n` that member `rank` of a team of `m` takes: those with
+/// `k * m / n == rank`, a contiguous block (see the module notes).
+pub fn block(rank: usize, m: usize, n: usize) -> Range<usize> {
     (rank * n).div_ceil(m)..((rank + 1) * n).div_ceil(m)
 }
 
@@ -578,9 +585,8 @@ mod tests {
     #[test]
     fn blocks_are_contiguous_and_cover_every_item_once() {
         for members in [1, 2, 3, 5] {
-            let team = Team::new(members);
             for n in [0, 1, 7, 8, 63] {
-                let blocks: Vec<_> = (0..members).map(|r| team.block(r, n)).collect();
+                let blocks: Vec<_> = (0..members).map(|r| block(r, members, n)).collect();
                 assert_eq!(blocks[0].start, 0);
                 assert_eq!(blocks[members - 1].end, n);
                 for (r, b) in blocks.iter().enumerate() {
