@@ -72,7 +72,8 @@ pub trait Simulation: Send {
     /// The state.
     fn world(&self) -> &World;
     /// The state, to change from outside (tests, tools). Forces and the
-    /// neighbour list are brought up to date at the next step.
+    /// neighbour list are brought up to date at the next step. The number of
+    /// particles must stay as it is.
     fn world_mut(&mut self) -> &mut World;
     /// Pair sums of the last step.
     fn pairs(&self) -> &PairTotals;

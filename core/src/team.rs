@@ -142,10 +142,12 @@ impl Team {
         }
         let mine = catch_unwind(AssertUnwindSafe(|| job(0)));
         wait_until(|| s.remaining.load(Ordering::Acquire) == 0);
+        // Cleared whatever happened here, so that the next job starts clean.
+        let helper_failed = s.panicked.swap(false, Ordering::AcqRel);
         if let Err(p) = mine {
             resume_unwind(p);
         }
-        if s.panicked.swap(false, Ordering::AcqRel) {
+        if helper_failed {
             panic!("a team thread panicked (message above)");
         }
     }
@@ -232,6 +234,7 @@ impl Team {
             columns.iter().all(|c| c.len() == len),
             "lent columns differ in length"
         );
+        assert!(unit > 0, "lent rows come in chunks of at least one");
         if self.helpers.is_empty() {
             // The caller alone: nothing to lend.
             let mut columns = columns;
@@ -244,7 +247,7 @@ impl Team {
             }
             return;
         }
-        let (m, chunks) = (self.members(), len.div_ceil(unit.max(1)));
+        let (m, chunks) = (self.members(), len.div_ceil(unit));
         let lent = Lent {
             start: columns.map(|c| c.as_mut_ptr()),
             len,
@@ -595,6 +598,20 @@ mod tests {
                 assert!(blocks.windows(2).all(|w| w[0].end == w[1].start));
             }
         }
+    }
+
+    #[test]
+    fn a_job_that_panics_everywhere_leaves_the_team_clean_for_the_next() {
+        let mut team = Team::new(2);
+        let caught = catch_unwind(AssertUnwindSafe(|| {
+            team.run(&|_| panic!("every member fails"));
+        }));
+        assert!(caught.is_err());
+        let ran = AtomicUsize::new(0);
+        team.run(&|_| {
+            ran.fetch_add(1, Ordering::Relaxed);
+        });
+        assert_eq!(ran.load(Ordering::Relaxed), 2);
     }
 
     #[test]
