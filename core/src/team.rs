@@ -177,11 +177,8 @@ impl Team {
     /// raised here.
     pub fn run_phases(&mut self, phases: &[&(dyn Fn(usize) -> bool + Sync)]) {
         if self.helpers.is_empty() {
-            for phase in phases {
-                if !phase(0) {
-                    return;
-                }
-            }
+            // Stops at the first phase that ends the job.
+            phases.iter().all(|phase| phase(0));
             return;
         }
         let m = self.members();
@@ -212,7 +209,7 @@ impl Team {
     }
 
     /// A job in phases over `columns` of equal length, cut into chunks of
-    /// `unit` rows: in the first phase, `own(rank, rows)` gets member
+    /// `unit` rows: in the first phase, `own(rank, mine)` gets member
     /// `rank`'s block of chunks (see [`block`]) of every column
     /// to write; in each later phase, `after[k](rank, whole)` gets every
     /// column whole, to read (what all members wrote is there: a barrier
@@ -240,11 +237,7 @@ impl Team {
             let mut columns = columns;
             own(0, columns.each_mut().map(|c| &mut **c));
             let whole = columns.each_ref().map(|c| &**c);
-            for phase in after {
-                if !phase(0, whole) {
-                    return;
-                }
-            }
+            after.iter().all(|phase| phase(0, whole));
             return;
         }
         let (m, chunks) = (self.members(), len.div_ceil(unit));
