@@ -147,8 +147,9 @@ pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
     /// Each chunk's slices (lent out for the pass), locked by the member that
     /// owns the chunk: nobody else touches them.
     parts: Vec<Mutex<Part<'a, L::History>>>,
-    /// What each chunk leaves for the others, published once it is done.
-    done: Vec<OnceLock<(PairTotals, Spill)>>,
+    /// What each chunk leaves for the others, published once it is done:
+    /// its sums, its spilled reactions and the particles they fall on.
+    done: Vec<OnceLock<(PairTotals, Spill, Range<usize>)>>,
     /// Members of the team (each takes its [`block`] of chunks).
     members: usize,
     n: usize,
@@ -209,23 +210,32 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
             let (f, h, spill) = &mut *part;
             let sums =
                 chunk::<L, TALLY>(&self.inputs, (position, velocity), c * CHUNK, f, h, spill);
+            let targets = targets(spill);
             self.done[c]
-                .set((sums, std::mem::take(spill)))
+                .set((sums, std::mem::take(spill), targets))
                 .expect("each chunk is done once");
         }
     }
 
     /// Second half, on member `rank` once every member is done with the
-    /// first: the spilled reactions onto its own particles.
+    /// first: the spilled reactions onto its own particles (from the chunks
+    /// that spilled any there: with the particles in spatial order, a chunk
+    /// spills onto the next few, so each member reads about its share of
+    /// the lists instead of all of them).
     pub fn add_spills(&self, rank: usize) {
         if self.done.iter().all(|d| published(d).1.is_empty()) {
             return;
         }
         let own = self.chunks(rank);
         let mut mine: Vec<_> = own.clone().map(|c| lock(&self.parts[c])).collect();
-        let spills = self.done.iter().map(|d| &published(d).1);
         let particles = own.start * CHUNK..(own.end * CHUNK).min(self.n);
-        add_spills(spills, particles, |j, f| {
+        let spills = self
+            .done
+            .iter()
+            .map(published)
+            .filter(|d| d.2.start < particles.end && particles.start < d.2.end)
+            .map(|d| &d.1);
+        add_spills(spills, particles.clone(), |j, f| {
             mine[j / CHUNK - own.start].0[j % CHUNK] -= f;
         });
     }
@@ -241,7 +251,7 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
             .zip(&mut scratch.spill)
         {
             *kept = match d.into_inner() {
-                Some((sums, spill)) => {
+                Some((sums, spill, _)) => {
                     totals.merge(&sums);
                     spill
                 }
@@ -254,6 +264,15 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
 
 /// A chunk's reactions on other chunks' particles: `(j, f)`, to subtract.
 type Spill = Vec<(u32, DVec3)>;
+
+/// The particles a spill list falls on, from the lowest to the highest
+/// (empty for an empty list).
+fn targets(spill: &Spill) -> Range<usize> {
+    let (low, high) = spill.iter().fold((u32::MAX, 0), |(low, high), &(j, _)| {
+        (low.min(j), high.max(j))
+    });
+    low as usize..(high as usize + 1).max(low as usize)
+}
 
 /// Subtract every spilled reaction on a particle in `particles`, going
 /// through the chunks' lists in chunk order.
