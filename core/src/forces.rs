@@ -8,7 +8,7 @@ use crate::cell::LeesEdwardsCell;
 use crate::law::{ContactLaw, PairState};
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
-use crate::team::{Team, block, lock};
+use crate::team::{Team, block_of_rows, lock};
 use glam::{DMat3, DVec3};
 use std::ops::Range;
 use std::sync::{Mutex, OnceLock};
@@ -136,7 +136,7 @@ type Part<'a, H> = (&'a mut [DVec3], &'a mut [H], Spill);
 ///
 /// Rows of the half list are processed in fixed chunks of [`CHUNK`]
 /// particles, each member taking its block of chunks (see
-/// [`block`]). Inside a chunk, the reaction on a partner in the same
+/// [`block_of_rows`]). Inside a chunk, the reaction on a partner in the same
 /// chunk is added at once; a reaction on another chunk's particle is spilled,
 /// and added once all chunks are done, in chunk order, by the member that owns
 /// the particle ([`add_spills`](Self::add_spills), after a barrier): so every
@@ -150,7 +150,7 @@ pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
     /// What each chunk leaves for the others, published once it is done:
     /// its sums, its spilled reactions and the particles they fall on.
     done: Vec<OnceLock<(PairTotals, Spill, Range<usize>)>>,
-    /// Members of the team (each takes its [`block`] of chunks).
+    /// Members of the team (each takes its [`block_of_rows`] of chunks).
     members: usize,
     n: usize,
 }
@@ -194,7 +194,7 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
 
     /// The chunks of member `rank`, in order.
     pub fn chunks(&self, rank: usize) -> Range<usize> {
-        block(rank, self.members, self.done.len())
+        block_of_rows(rank, self.members, self.n, CHUNK)
     }
 
     /// The forces of chunk `c` as they stand (before this pass: the last

@@ -9,7 +9,8 @@
 //! awake and an idle team costs nothing.
 //!
 //! Work is handed out in fixed contiguous blocks: with `m` members, item `k`
-//! of `n` goes to member `k * m / n`, the caller being member 0. So the same
+//! of `n` goes to member `k * m / n`, the caller being member 0 (chunks of
+//! rows, whose last one may be short, go by their rows: [`block_of_rows`]). So the same
 //! member touches the same particles pass after pass (their data stay in its
 //! cache), and the results, returned in item order, do not depend on the
 //! number of members.
@@ -210,7 +211,7 @@ impl Team {
 
     /// A job in phases over `columns` of equal length, cut into chunks of
     /// `unit` rows: in the first phase, `own(rank, mine)` gets member
-    /// `rank`'s block of chunks (see [`block`]) of every column
+    /// `rank`'s block of chunks (see [`block_of_rows`]) of every column
     /// to write; in each later phase, `after[k](rank, whole)` gets every
     /// column whole, to read (what all members wrote is there: a barrier
     /// comes between the phases). An `after` phase returning `false` ends the
@@ -240,14 +241,14 @@ impl Team {
             after.iter().all(|phase| phase(0, whole));
             return;
         }
-        let (m, chunks) = (self.members(), len.div_ceil(unit));
+        let m = self.members();
         let lent = Lent {
             start: columns.map(|c| c.as_mut_ptr()),
             len,
         };
         let lent = &lent;
         let first = |rank: usize| {
-            let b = block(rank, m, chunks);
+            let b = block_of_rows(rank, m, len, unit);
             let rows = (b.start * unit).min(len)..(b.end * unit).min(len);
             // SAFETY: the rows of different members are disjoint (their
             // blocks are) and within the columns, which `lent` borrows
@@ -362,6 +363,27 @@ pub fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 /// `k * m / n == rank`, a contiguous block (see the module notes).
 pub fn block(rank: usize, m: usize, n: usize) -> Range<usize> {
     (rank * n).div_ceil(m)..((rank + 1) * n).div_ceil(m)
+}
+
+/// The chunks of `unit` rows (the last one may be short) that member `rank`
+/// of `m` takes when `len` rows are shared out: chunk `c` goes to the member
+/// whose share of the rows, `[r len / m, (r + 1) len / m)`, holds the
+/// chunk's middle. Contiguous blocks, as even in rows as whole chunks allow:
+/// 64000 rows in chunks of 1024 go 31 + 32 (31744 and 32256 rows), where
+/// [`block`] over the 63 chunks gives 32 + 31 (32768 and 31232 rows, and the
+/// second member waited for the first at every barrier).
+pub fn block_of_rows(rank: usize, m: usize, len: usize, unit: usize) -> Range<usize> {
+    let chunks = len.div_ceil(unit);
+    let first = |r: usize| {
+        (0..chunks)
+            .find(|&c| (2 * c * unit + unit.min(len - c * unit)) * m >= 2 * r * len)
+            .unwrap_or(chunks)
+    };
+    first(rank)..if rank + 1 == m {
+        chunks
+    } else {
+        first(rank + 1)
+    }
 }
 
 /// Spin until `done()`, yielding now and then in case the thread we wait
@@ -549,7 +571,7 @@ mod tests {
             for n in [0, 5, 64, 1000] {
                 let (mut a, mut b) = (vec![0usize; n], vec![0usize; n]);
                 let sums: Vec<AtomicUsize> = (0..members).map(|_| AtomicUsize::new(0)).collect();
-                let block = |rank: usize| block(rank, members, n.div_ceil(16));
+                let block = |rank: usize| block_of_rows(rank, members, n, 16);
                 team.run_lending(
                     [&mut a, &mut b],
                     16,
@@ -591,6 +613,31 @@ mod tests {
                 assert!(blocks.windows(2).all(|w| w[0].end == w[1].start));
             }
         }
+    }
+
+    #[test]
+    fn blocks_of_rows_cover_every_chunk_once_and_split_the_rows_evenly() {
+        for members in [1, 2, 3, 5] {
+            for (len, unit) in [(0, 16), (5, 16), (64000, 1024), (8000, 1024), (1000, 7)] {
+                let blocks: Vec<_> = (0..members)
+                    .map(|r| block_of_rows(r, members, len, unit))
+                    .collect();
+                assert_eq!(blocks[0].start, 0);
+                assert_eq!(blocks[members - 1].end, len.div_ceil(unit));
+                assert!(blocks.windows(2).all(|w| w[0].end == w[1].start));
+                // Each member's rows are within a chunk of its even share.
+                for b in &blocks {
+                    let rows = (b.end * unit).min(len) - (b.start * unit).min(len);
+                    let share = len as f64 / members as f64;
+                    assert!(
+                        (rows as f64 - share).abs() <= unit as f64,
+                        "{members} {len} {b:?}"
+                    );
+                }
+            }
+        }
+        assert_eq!(block_of_rows(0, 2, 64000, 1024), 0..31);
+        assert_eq!(block_of_rows(0, 2, 8000, 1024), 0..4);
     }
 
     #[test]
