@@ -219,9 +219,10 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
 
     /// Second half, on member `rank` once every member is done with the
     /// first: the spilled reactions onto its own particles (from the chunks
-    /// that spilled any there: with the particles in spatial order, a chunk
+    /// whose lists reach them: with the particles in spatial order, a chunk
     /// spills onto the next few, so each member reads about its share of
-    /// the lists instead of all of them).
+    /// the lists instead of all of them; the last chunks also spill across
+    /// the periodic wrap onto the first, and every member reads theirs).
     pub fn add_spills(&self, rank: usize) {
         if self.done.iter().all(|d| published(d).1.is_empty()) {
             return;

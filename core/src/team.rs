@@ -9,8 +9,10 @@
 //! awake and an idle team costs nothing.
 //!
 //! Work is handed out in fixed contiguous blocks: with `m` members, item `k`
-//! of `n` goes to member `k * m / n`, the caller being member 0 (chunks of
-//! rows, whose last one may be short, go by their rows: [`block_of_rows`]). So the same
+//! of `n` goes to member `k * m / n`, the caller being member 0 ([`block`]; the
+//! step's job, whose chunks of rows may end in a short one, splits by rows
+//! instead: [`block_of_rows`]; the kicks and list builds of [`Team::map`] go by
+//! items, so a chunk on a block's edge may change member there). So the same
 //! member touches the same particles pass after pass (their data stay in its
 //! cache), and the results, returned in item order, do not depend on the
 //! number of members.
