@@ -376,16 +376,14 @@ pub fn block(rank: usize, m: usize, n: usize) -> Range<usize> {
 /// second member waited for the first at every barrier).
 pub fn block_of_rows(rank: usize, m: usize, len: usize, unit: usize) -> Range<usize> {
     let chunks = len.div_ceil(unit);
+    // The first chunk whose middle is at or past member r's share (none, for
+    // r = m: every middle is below `len`).
     let first = |r: usize| {
         (0..chunks)
             .find(|&c| (2 * c * unit + unit.min(len - c * unit)) * m >= 2 * r * len)
             .unwrap_or(chunks)
     };
-    first(rank)..if rank + 1 == m {
-        chunks
-    } else {
-        first(rank + 1)
-    }
+    first(rank)..first(rank + 1)
 }
 
 /// Spin until `done()`, yielding now and then in case the thread we wait
