@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 const SORT_EVERY: u64 = 20;
 
 /// Everything that evolves in a run, apart from the law's per-pair history.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize)]
 pub struct World {
     /// The particles.
     pub particles: Particles,
@@ -30,6 +30,15 @@ pub struct World {
     /// Contacts begun so far.
     pub collisions: u64,
 }
+
+crate::refill::refilled_clone!(World {
+    particles,
+    cell,
+    time,
+    step,
+    dissipated,
+    collisions
+});
 
 impl World {
     /// A world at time zero, nothing dissipated yet.
@@ -438,7 +447,16 @@ impl<L: ContactLaw> Simulation for Engine<L> {
     }
 
     fn remember_good(&mut self) {
-        self.good = Some(self.state());
+        // Refilled in place (see `refill`).
+        match &mut self.good {
+            Some(good) => {
+                good.world.clone_from(&self.world);
+                good.list.clone_from(&self.list);
+                good.history.clone_from(&self.history);
+                good.kick_pending = self.kick_pending;
+            }
+            None => self.good = Some(self.state()),
+        }
     }
 
     fn good_state(&self) -> Option<serde_json::Value> {
@@ -518,9 +536,8 @@ mod tests {
         assert!((e.pairs().max_overlap.0 - 0.1).abs() < 1e-3);
     }
 
-    #[test]
-    fn every_overlapping_pair_is_in_the_inner_list_on_every_step_of_a_dense_sheared_run() {
-        // 512 spheres at nu = 0.5 on a jittered cubic lattice, hot and sheared.
+    /// 512 spheres at nu = 0.5 on a cubic lattice, hot and sheared.
+    fn dense_sheared() -> Engine<Spring> {
         let n_side = 8;
         let edge = (512.0 * std::f64::consts::PI / 6.0 / 0.5f64).cbrt();
         let cell = LeesEdwardsCell::new(DVec3::splat(edge), 5.0);
@@ -532,7 +549,30 @@ mod tests {
         }
         p.velocity = thermal_velocities(3, &p.position, &cell, 3.0);
         let world = World::new(p, cell);
-        let mut e = Engine::new(Spring, world, 1e-4, (0.3, 0.02), None).expect("fits");
+        Engine::new(Spring, world, 1e-4, (0.3, 0.02), None).expect("fits")
+    }
+
+    #[test]
+    fn the_last_good_state_is_the_state_as_it_was_kept_also_when_kept_again_in_place() {
+        let mut e = dense_sheared();
+        let mut kept = Vec::new();
+        for _ in 0..3 {
+            for _ in 0..200 {
+                e.step_unobserved();
+            }
+            e.remember_good();
+            kept.push(e.save_state());
+            assert_eq!(e.good_state().as_ref(), kept.last());
+        }
+        // The lists were rebuilt in between (their lengths changed), and the
+        // states differ.
+        assert!(e.list.inner_builds > 3, "{}", e.list.inner_builds);
+        assert_ne!(kept[1], kept[2]);
+    }
+
+    #[test]
+    fn every_overlapping_pair_is_in_the_inner_list_on_every_step_of_a_dense_sheared_run() {
+        let mut e = dense_sheared();
         let mut inner_builds = 0;
         for step in 0..3000 {
             if step % 3 == 0 {

@@ -29,6 +29,7 @@ pub mod observer;
 pub mod particles;
 pub mod prefetch;
 pub mod prepare;
+mod refill;
 pub mod run;
 pub mod team;
 pub mod thermostat;

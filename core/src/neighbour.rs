@@ -61,7 +61,7 @@ pub fn as_held(i: usize, j: usize, n: usize) -> (usize, usize) {
 
 /// Half Verlet lists in compressed-row form, outer and inner, with the
 /// bookkeeping that decides when each must be rebuilt.
-#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct VerletList {
     /// Largest centre distance at which any pair interacts.
     pub interaction_range: f64,
@@ -110,6 +110,25 @@ pub struct VerletList {
     #[serde(default)]
     pub invalid: bool,
 }
+
+crate::refill::refilled_clone!(VerletList {
+    interaction_range,
+    skin,
+    inner_skin,
+    start,
+    partner,
+    owner,
+    outer_start,
+    outer_partner,
+    displacement,
+    fresh,
+    largest_displacement_sq,
+    age,
+    outer_drift,
+    builds,
+    inner_builds,
+    invalid,
+});
 
 impl VerletList {
     /// Empty lists for the given interaction range and skins (`inner_skin`

@@ -4,7 +4,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 /// Spheres stored column by column: the hot loops read only the columns they need.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Particles {
     /// Centre positions inside the cell.
     pub position: Vec<DVec3>,
@@ -20,6 +20,15 @@ pub struct Particles {
     /// engine reorders particles in memory for locality, ids stay.
     pub id: Vec<u32>,
 }
+
+crate::refill::refilled_clone!(Particles {
+    position,
+    velocity,
+    force,
+    mass,
+    radius,
+    id
+});
 
 impl Particles {
     /// `n` equal spheres at the origin, at rest.
