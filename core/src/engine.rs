@@ -450,10 +450,17 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         // Refilled in place (see `refill`).
         match &mut self.good {
             Some(good) => {
-                good.world.clone_from(&self.world);
-                good.list.clone_from(&self.list);
-                good.history.clone_from(&self.history);
-                good.kick_pending = self.kick_pending;
+                // Exhaustive: a field added to the state must be kept here too.
+                let EngineState {
+                    world,
+                    list,
+                    history,
+                    kick_pending,
+                } = good;
+                world.clone_from(&self.world);
+                list.clone_from(&self.list);
+                history.clone_from(&self.history);
+                *kick_pending = self.kick_pending;
             }
             None => self.good = Some(self.state()),
         }
