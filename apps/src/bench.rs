@@ -1,5 +1,7 @@
 //! `shearcell bench`: particle-steps per second of the benchmark scene, with
-//! the time split by phase and the peak memory.
+//! the time split by phase and by thread ([`member_table`]: what the calling
+//! thread did alone, and each thread's work and waits in the parallel
+//! passes) and the peak memory.
 //!
 //! The scene (issue 6 and `bench/lammps/`): frictionless spheres, sigma = 1,
 //! m = 1, on a simple cubic lattice at solids fraction nu, latching spring
@@ -13,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use shearcell_core::config::Scene;
 use shearcell_core::prepare::prepare;
 use shearcell_core::run::{Hooks, Resume, run_from};
+use shearcell_core::team::MemberTime;
 use std::time::Instant;
 
 /// Binary contact time of the benchmark scene.
@@ -65,6 +68,10 @@ pub struct Record {
     pub engine_bytes: u64,
     /// Seconds by phase.
     pub seconds: Phases,
+    /// Where each thread's time in the parallel passes went, the calling
+    /// thread first.
+    #[serde(default)]
+    pub members: Vec<MemberTime>,
 }
 
 /// Seconds by phase of the timed steps.
@@ -149,6 +156,7 @@ pub fn measure(c: Config) -> Result<Record> {
             integration: ph.integration,
             observers: (wall - ph.neighbour - ph.forces - ph.integration).max(0.0),
         },
+        members: p.sim.member_seconds(),
     })
 }
 
@@ -239,4 +247,36 @@ pub fn row(r: &Record) -> String {
         r.seconds.observers,
         r.peak_rss_bytes as f64 / r.n as f64
     )
+}
+
+/// Where each thread's time went, in microseconds per step: the calling
+/// thread alone (outside the parallel passes: the helpers idle), then per
+/// member its work and its waits inside the passes (at the barriers between
+/// phases; the caller also for the helpers to finish).
+pub fn member_table(records: &[Record]) -> String {
+    let mut out = format!(
+        "{:>7} {:>5} {:>7} {:>12}   per member: working / waiting (us per step)\n",
+        "N", "nu", "threads", "alone us"
+    );
+    for r in records {
+        let per_step = 1e6 / r.steps as f64;
+        let wall = r.steps as f64 * r.n as f64 / r.particle_steps_per_second;
+        let in_passes = r.members.first().map_or(0.0, |c| c.working + c.waiting);
+        out += &format!(
+            "{:>7} {:>5} {:>7} {:>12.2}  ",
+            r.n,
+            r.nu,
+            r.threads,
+            (wall - in_passes).max(0.0) * per_step
+        );
+        for m in &r.members {
+            out += &format!(
+                " {:>8.2} / {:<6.2}",
+                m.working * per_step,
+                m.waiting * per_step
+            );
+        }
+        out += "\n";
+    }
+    out
 }

@@ -408,6 +408,8 @@ fn bench(
     for r in &records {
         println!("{}", bench::row(r));
     }
+    println!();
+    print!("{}", bench::member_table(&records));
     if let Some(path) = json {
         let file = bench::BenchFile { records };
         shearcell_app::output::write_atomic(

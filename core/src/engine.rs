@@ -7,7 +7,7 @@ use crate::integrate;
 use crate::law::ContactLaw;
 use crate::neighbour::{CellTooSmall, VerletList};
 use crate::particles::Particles;
-use crate::team::Team;
+use crate::team::{MemberTime, Team};
 use crate::thermostat::Thermostat;
 use serde::{Deserialize, Serialize};
 
@@ -104,6 +104,9 @@ pub trait Simulation: Send {
     fn set_profiling(&mut self, on: bool);
     /// Seconds spent in each phase since profiling started.
     fn phase_seconds(&self) -> PhaseSeconds;
+    /// Where each thread's time in the parallel passes went since profiling
+    /// started, the calling thread first (see [`Team::member_times`]).
+    fn member_seconds(&self) -> Vec<MemberTime>;
     /// The whole evolving state: world, neighbour list and contact history.
     fn save_state(&self) -> serde_json::Value;
     /// Continue from a state written by [`save_state`](Self::save_state).
@@ -436,10 +439,15 @@ impl<L: ContactLaw> Simulation for Engine<L> {
 
     fn set_profiling(&mut self, on: bool) {
         self.profile = on.then(PhaseSeconds::default);
+        self.team.set_timed(on);
     }
 
     fn phase_seconds(&self) -> PhaseSeconds {
         self.profile.unwrap_or_default()
+    }
+
+    fn member_seconds(&self) -> Vec<MemberTime> {
+        self.team.member_times()
     }
 
     fn save_state(&self) -> serde_json::Value {

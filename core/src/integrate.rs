@@ -48,16 +48,12 @@ fn larger(a: f64, b: f64) -> f64 {
 /// Half kick: `v_i += f_i h / m_i` for every particle.
 pub fn kick(p: &mut Particles, h: f64, team: &mut Team) {
     let rows = |(v, (f, m)): (&mut [DVec3], (&[DVec3], &[f64]))| kick_rows(v, f, m, h);
-    if team.members() > 1 {
-        let items = p
-            .velocity
-            .chunks_mut(CHUNK)
-            .zip(p.force.chunks(CHUNK).zip(p.mass.chunks(CHUNK)))
-            .collect();
-        team.map(items, rows);
-    } else {
-        rows((&mut p.velocity, (&p.force, &p.mass)));
-    }
+    let items = p
+        .velocity
+        .chunks_mut(CHUNK)
+        .zip(p.force.chunks(CHUNK).zip(p.mass.chunks(CHUNK)))
+        .collect();
+    team.map(items, rows);
 }
 
 #[inline(always)]

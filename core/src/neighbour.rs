@@ -444,13 +444,9 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
     /// Every row, in fixed chunks (spread over the team when there are many).
     fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> Vec<Rows<H>> {
         let n = self.position.len();
-        if team.members() > 1 {
-            team.map((0..n.div_ceil(CHUNK)).collect(), |c| {
-                self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from)
-            })
-        } else {
-            vec![self.rows(0..n, from)]
-        }
+        team.map((0..n.div_ceil(CHUNK)).collect(), |c| {
+            self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from)
+        })
     }
 
     fn rows(&self, range: std::ops::Range<usize>, from: &Candidates<'_>) -> Rows<H> {

@@ -55,6 +55,40 @@ struct Shared {
     sleepers: AtomicUsize,
     lock: Mutex<()>,
     wake: Condvar,
+    /// Whether the members time their jobs ([`Team::set_timed`]).
+    timed: AtomicBool,
+    /// One per member.
+    clocks: Box<[Clock]>,
+}
+
+/// A member's time counters, in nanoseconds, on cache lines of their own
+/// (each member adds only to its own, once per job or barrier).
+#[derive(Default)]
+#[repr(align(128))]
+struct Clock {
+    /// Inside jobs: work and barriers.
+    in_jobs: AtomicU64,
+    /// At the barriers between a job's phases.
+    at_barriers: AtomicU64,
+    /// The caller, waiting for the helpers to finish a job.
+    for_helpers: AtomicU64,
+}
+
+impl Clock {
+    fn add(counter: &AtomicU64, since: Instant) {
+        counter.fetch_add(since.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+}
+
+/// Where one member's time in the team's jobs went, since timing started
+/// ([`Team::set_timed`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MemberTime {
+    /// Seconds of work in the jobs.
+    pub working: f64,
+    /// Seconds waiting inside jobs: at the barriers between phases, and (the
+    /// caller) for the helpers to finish.
+    pub waiting: f64,
 }
 
 // SAFETY: `job` is written only by the caller of `run` while no helper reads
@@ -88,6 +122,8 @@ impl Team {
             sleepers: AtomicUsize::new(0),
             lock: Mutex::new(()),
             wake: Condvar::new(),
+            timed: AtomicBool::new(false),
+            clocks: (0..members.max(1)).map(|_| Clock::default()).collect(),
         });
         let helpers = (1..members.max(1))
             .map(|rank| {
@@ -122,15 +158,61 @@ impl Team {
         self.helpers.len() + 1
     }
 
+    /// Start (with every count at zero) or stop timing the members' jobs.
+    /// Timed, each member reads the clock a few times per job (some 25 ns
+    /// each).
+    pub fn set_timed(&mut self, on: bool) {
+        let s = &*self.shared;
+        for c in s.clocks.iter() {
+            for counter in [&c.in_jobs, &c.at_barriers, &c.for_helpers] {
+                counter.store(0, Ordering::Relaxed);
+            }
+        }
+        s.timed.store(on, Ordering::Relaxed);
+    }
+
+    /// Each member's working and waiting time since timing started, the
+    /// caller first.
+    pub fn member_times(&self) -> Vec<MemberTime> {
+        let seconds = |c: &AtomicU64| c.load(Ordering::Relaxed) as f64 * 1e-9;
+        self.shared
+            .clocks
+            .iter()
+            .map(|c| {
+                let barriers = seconds(&c.at_barriers);
+                MemberTime {
+                    working: seconds(&c.in_jobs) - barriers,
+                    waiting: barriers + seconds(&c.for_helpers),
+                }
+            })
+            .collect()
+    }
+
+    /// When timed, the instant from which a stretch of time is counted.
+    fn clock_start(&self) -> Option<Instant> {
+        self.shared.timed.load(Ordering::Relaxed).then(Instant::now)
+    }
+
+    /// `work()` on the caller alone, timed as a job when the team is timed.
+    fn alone<R>(&self, work: impl FnOnce() -> R) -> R {
+        let start = self.clock_start();
+        let result = work();
+        if let Some(t) = start {
+            Clock::add(&self.shared.clocks[0].in_jobs, t);
+        }
+        result
+    }
+
     /// Run `job(rank)` on every member, `rank` 0 on the calling thread, and
     /// return when all are done. A panic in any member is raised here.
     /// (`&mut`: one job at a time.)
     pub fn run(&mut self, job: &(dyn Fn(usize) + Sync)) {
         if self.helpers.is_empty() {
-            job(0);
+            self.alone(|| job(0));
             return;
         }
         let s = &*self.shared;
+        let started = self.clock_start();
         // SAFETY: only the lifetime is changed; the helpers stop using the
         // pointer before `remaining` reaches zero, and this function does not
         // return (or unwind) before that.
@@ -144,7 +226,14 @@ impl Team {
             s.wake.notify_all();
         }
         let mine = catch_unwind(AssertUnwindSafe(|| job(0)));
+        let done = started.map(|t| {
+            Clock::add(&s.clocks[0].in_jobs, t);
+            Instant::now()
+        });
         wait_until(|| s.remaining.load(Ordering::Acquire) == 0);
+        if let Some(t) = done {
+            Clock::add(&s.clocks[0].for_helpers, t);
+        }
         // Cleared whatever happened here, so that the next job starts clean.
         let helper_failed = s.panicked.swap(false, Ordering::AcqRel);
         if let Err(p) = mine {
@@ -181,10 +270,13 @@ impl Team {
     pub fn run_phases(&mut self, phases: &[&(dyn Fn(usize) -> bool + Sync)]) {
         if self.helpers.is_empty() {
             // Stops at the first phase that ends the job.
-            phases.iter().all(|phase| phase(0));
+            self.alone(|| phases.iter().all(|phase| phase(0)));
             return;
         }
         let m = self.members();
+        // The clocks, when timed (the team itself is lent to `run`).
+        let timed = self.shared.timed.load(Ordering::Relaxed);
+        let shared = timed.then(|| Arc::clone(&self.shared));
         let arrived = AtomicUsize::new(0);
         // The first phase that any member ended (a member still at an
         // earlier barrier must not take a later phase's end for its own).
@@ -198,8 +290,12 @@ impl Team {
                 if k + 1 < phases.len() {
                     // Every member arrives, also after a panic, so none waits
                     // forever.
+                    let at = timed.then(Instant::now);
                     arrived.fetch_add(1, Ordering::AcqRel);
                     wait_until(|| arrived.load(Ordering::Acquire) >= m * (k + 1));
+                    if let (Some(t), Some(s)) = (at, &shared) {
+                        Clock::add(&s.clocks[rank].at_barriers, t);
+                    }
                 }
                 if let Err(p) = done {
                     resume_unwind(p);
@@ -238,9 +334,11 @@ impl Team {
         if self.helpers.is_empty() {
             // The caller alone: nothing to lend.
             let mut columns = columns;
-            own(0, columns.each_mut().map(|c| &mut **c));
-            let whole = columns.each_ref().map(|c| &**c);
-            after.iter().all(|phase| phase(0, whole));
+            self.alone(|| {
+                own(0, columns.each_mut().map(|c| &mut **c));
+                let whole = columns.each_ref().map(|c| &**c);
+                after.iter().all(|phase| phase(0, whole))
+            });
             return;
         }
         let m = self.members();
@@ -290,7 +388,7 @@ impl Team {
     pub fn map<I: Send, R: Send>(&mut self, items: Vec<I>, work: impl Fn(I) -> R + Sync) -> Vec<R> {
         let m = self.members();
         if m == 1 {
-            return items.into_iter().map(work).collect();
+            return self.alone(|| items.into_iter().map(work).collect());
         }
         let n = items.len();
         // One slot per item, in and out: three allocations in all, whatever
@@ -440,8 +538,12 @@ fn helper(s: &Shared, rank: usize) {
         // SAFETY: published before the generation this thread just saw, and
         // kept alive by `run` until `remaining` reaches zero.
         let job = unsafe { (*s.job.get()).expect("a job is published with its generation") };
+        let started = s.timed.load(Ordering::Relaxed).then(Instant::now);
         // SAFETY: see above.
         let part = catch_unwind(AssertUnwindSafe(|| unsafe { (*job)(rank) }));
+        if let Some(t) = started {
+            Clock::add(&s.clocks[rank].in_jobs, t);
+        }
         if part.is_err() {
             s.panicked.store(true, Ordering::Release);
         }
@@ -529,6 +631,63 @@ mod tests {
         assert_eq!(second.load(Ordering::Relaxed), 0);
         team.run_in_two(&|_| {}, &then);
         assert_eq!(second.load(Ordering::Relaxed), 2);
+    }
+
+    #[test]
+    fn a_timed_team_counts_each_members_work_and_its_waits() {
+        // Member `last` works 60 ms in the first phase, the others nothing;
+        // in the second the caller works 30 ms. So the others wait 60 ms at
+        // the barrier, and nobody waits at the end (the helpers are done
+        // before the caller).
+        let ms = |t: f64| t * 1e3;
+        for members in [1, 2, 3] {
+            let mut team = Team::new(members);
+            team.run(&|_| ()); // untimed: not counted
+            team.set_timed(true);
+            let last = members - 1;
+            let first = |rank: usize| {
+                if rank == last {
+                    std::thread::sleep(Duration::from_millis(60));
+                }
+                true
+            };
+            let second = |rank: usize| {
+                if rank == 0 {
+                    std::thread::sleep(Duration::from_millis(30));
+                }
+                true
+            };
+            team.run_phases(&[&first, &second]);
+            let times = team.member_times();
+            assert_eq!(times.len(), members);
+            for (rank, t) in times.iter().enumerate() {
+                let (work, wait) = (ms(t.working), ms(t.waiting));
+                let expect = match (rank == 0, rank == last) {
+                    (true, true) => (90.0, 0.0),
+                    (true, false) => (30.0, 60.0),
+                    (false, true) => (60.0, 0.0),
+                    (false, false) => (0.0, 60.0),
+                };
+                // Sleeps last at least as asked, and (on a busy machine) some
+                // ms more; either sleep counted on the wrong side is 30 ms.
+                assert!(
+                    work >= expect.0 && work < expect.0 + 15.0,
+                    "{members} members, rank {rank}: working {work} ms, expected {expect:?}"
+                );
+                assert!(
+                    wait >= expect.1 - 0.5 && wait < expect.1 + 15.0,
+                    "{members} members, rank {rank}: waiting {wait} ms, expected {expect:?}"
+                );
+            }
+            team.set_timed(false);
+            team.run_phases(&[&first]);
+            team.set_timed(true);
+            assert!(
+                team.member_times()
+                    .iter()
+                    .all(|t| *t == MemberTime::default())
+            );
+        }
     }
 
     #[test]
