@@ -190,6 +190,8 @@ pub fn measure_all(configs: &[Config]) -> Result<Vec<Record>> {
         if let Some(s) = c.inner_skin {
             child.args(["--inner-skin", &s.to_string()]);
         }
+        // Its table would repeat the one printed here at the end.
+        child.stdout(std::process::Stdio::null());
         let status = child.status().context("running a benchmark child")?;
         if !status.success() {
             bail!("benchmark {c:?} failed");

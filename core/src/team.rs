@@ -17,6 +17,10 @@
 //! cache), and the results, returned in item order, do not depend on the
 //! number of members.
 //!
+//! Timed ([`Team::set_timed`], as `shearcell bench` does), each member counts
+//! its work and its waits in the jobs ([`Team::member_times`]): the figures
+//! that show what a second thread costs and gains.
+//!
 //! One of two modules with `unsafe` code (the workspace denies it elsewhere;
 //! the other is [`prefetch`](crate::prefetch)): a
 //! job borrows the caller's data, so its lifetime is erased while the helpers
