@@ -570,19 +570,29 @@ mod tests {
     #[test]
     fn the_last_good_state_is_the_state_as_it_was_kept_also_when_kept_again_in_place() {
         let mut e = dense_sheared();
-        let mut kept = Vec::new();
-        for _ in 0..3 {
+        let (mut kept, mut pairs, mut buffers) = (Vec::new(), Vec::new(), Vec::new());
+        for round in 0..4 {
             for _ in 0..200 {
                 e.step_unobserved();
             }
+            // Every other round ends on a full step: no half kick pending.
+            if round % 2 == 1 {
+                e.step(false);
+            }
             e.remember_good();
             kept.push(e.save_state());
-            assert_eq!(e.good_state().as_ref(), kept.last());
+            assert_eq!(e.good_state().as_ref(), kept.last(), "round {round}");
+            let good = e.good.as_ref().expect("kept");
+            pairs.push(good.list.partner.len());
+            buffers.push(good.world.particles.position.as_ptr());
         }
-        // The lists were rebuilt in between (their lengths changed), and the
-        // states differ.
-        assert!(e.list.inner_builds > 3, "{}", e.list.inner_builds);
-        assert_ne!(kept[1], kept[2]);
+        // The lists were rebuilt in between and changed length, the states
+        // differ, and the kept particles stayed in the buffer of the first
+        // copy.
+        assert!(e.list.inner_builds > 4, "{}", e.list.inner_builds);
+        assert!(pairs.windows(2).any(|w| w[0] != w[1]), "{pairs:?}");
+        assert_ne!(kept[2], kept[3]);
+        assert!(buffers.iter().all(|&b| b == buffers[0]));
     }
 
     #[test]

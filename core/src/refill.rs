@@ -4,7 +4,7 @@
 //! is allocated anew and its pages are faulted in on first write. The run
 //! loop keeps a copy of the state every thousand steps (the last good one,
 //! for a run that has to stop); at N = 64000 that copy is some 13 MB, and
-//! taking it afresh cost 5-8 ms. [`refilled_clone`] writes `Clone` with a
+//! taking it afresh cost 7-8 ms. [`refilled_clone`] writes `Clone` with a
 //! field-wise `clone_from`, so that vectors keep their buffers.
 
 /// Implement `Clone` for a struct by its fields, `clone_from` field by

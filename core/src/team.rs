@@ -66,7 +66,7 @@ struct Shared {
 }
 
 /// A member's time counters, in nanoseconds, on cache lines of their own
-/// (each member adds only to its own, once per job or barrier).
+/// (each member adds only to its own).
 #[derive(Default)]
 #[repr(align(128))]
 struct Clock {
@@ -88,11 +88,69 @@ impl Clock {
 /// ([`Team::set_timed`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MemberTime {
-    /// Seconds of work in the jobs.
+    /// Seconds of work in the jobs (for the caller, with handing each job
+    /// out: publishing it, waking parked helpers).
     pub working: f64,
     /// Seconds waiting inside jobs: at the barriers between phases, and (the
     /// caller) for the helpers to finish.
     pub waiting: f64,
+}
+
+impl Shared {
+    /// [`Team::run`] with `helpers` helper threads; the caller holds the
+    /// team mutably, so there is one job at a time.
+    fn run(&self, helpers: usize, job: &(dyn Fn(usize) + Sync)) {
+        if helpers == 0 {
+            self.solo_job(|| job(0));
+            return;
+        }
+        let started = self.clock_start();
+        // SAFETY: only the lifetime is changed; the helpers stop using the
+        // pointer before `remaining` reaches zero, and this function does not
+        // return (or unwind) before that.
+        let erased: Job = unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), Job>(job) };
+        // SAFETY: no helper reads `job` now: the last job's `remaining` was 0.
+        unsafe { *self.job.get() = Some(erased) };
+        self.remaining.store(helpers, Ordering::Relaxed);
+        self.generation.fetch_add(1, Ordering::SeqCst);
+        if self.sleepers.load(Ordering::SeqCst) > 0 {
+            let _held = lock(&self.lock);
+            self.wake.notify_all();
+        }
+        let mine = catch_unwind(AssertUnwindSafe(|| job(0)));
+        let done = started.map(|t| {
+            Clock::add(&self.clocks[0].in_jobs, t);
+            Instant::now()
+        });
+        wait_until(|| self.remaining.load(Ordering::Acquire) == 0);
+        if let Some(t) = done {
+            Clock::add(&self.clocks[0].for_helpers, t);
+        }
+        // Cleared whatever happened here, so that the next job starts clean.
+        let helper_failed = self.panicked.swap(false, Ordering::AcqRel);
+        if let Err(p) = mine {
+            resume_unwind(p);
+        }
+        if helper_failed {
+            panic!("a team thread panicked (message above)");
+        }
+    }
+
+    /// When timed, the instant from which a stretch of time is counted.
+    fn clock_start(&self) -> Option<Instant> {
+        self.timed.load(Ordering::Relaxed).then(Instant::now)
+    }
+
+    /// `work()` as a job of the caller alone (a team without helpers),
+    /// timed as its work when the team is timed.
+    fn solo_job<R>(&self, work: impl FnOnce() -> R) -> R {
+        let start = self.clock_start();
+        let result = work();
+        if let Some(t) = start {
+            Clock::add(&self.clocks[0].in_jobs, t);
+        }
+        result
+    }
 }
 
 // SAFETY: `job` is written only by the caller of `run` while no helper reads
@@ -162,9 +220,9 @@ impl Team {
         self.helpers.len() + 1
     }
 
-    /// Start (with every count at zero) or stop timing the members' jobs.
-    /// Timed, each member reads the clock a few times per job (some 25 ns
-    /// each).
+    /// Start or stop timing the members' jobs; either way every count
+    /// starts again at zero. Timed, each member reads the clock a few times
+    /// per job (some 25 ns each).
     pub fn set_timed(&mut self, on: bool) {
         let s = &*self.shared;
         for c in s.clocks.iter() {
@@ -192,60 +250,11 @@ impl Team {
             .collect()
     }
 
-    /// When timed, the instant from which a stretch of time is counted.
-    fn clock_start(&self) -> Option<Instant> {
-        self.shared.timed.load(Ordering::Relaxed).then(Instant::now)
-    }
-
-    /// `work()` on the caller alone, timed as a job when the team is timed.
-    fn alone<R>(&self, work: impl FnOnce() -> R) -> R {
-        let start = self.clock_start();
-        let result = work();
-        if let Some(t) = start {
-            Clock::add(&self.shared.clocks[0].in_jobs, t);
-        }
-        result
-    }
-
     /// Run `job(rank)` on every member, `rank` 0 on the calling thread, and
     /// return when all are done. A panic in any member is raised here.
     /// (`&mut`: one job at a time.)
     pub fn run(&mut self, job: &(dyn Fn(usize) + Sync)) {
-        if self.helpers.is_empty() {
-            self.alone(|| job(0));
-            return;
-        }
-        let s = &*self.shared;
-        let started = self.clock_start();
-        // SAFETY: only the lifetime is changed; the helpers stop using the
-        // pointer before `remaining` reaches zero, and this function does not
-        // return (or unwind) before that.
-        let erased: Job = unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), Job>(job) };
-        // SAFETY: no helper reads `job` now: the last job's `remaining` was 0.
-        unsafe { *s.job.get() = Some(erased) };
-        s.remaining.store(self.helpers.len(), Ordering::Relaxed);
-        s.generation.fetch_add(1, Ordering::SeqCst);
-        if s.sleepers.load(Ordering::SeqCst) > 0 {
-            let _held = lock(&s.lock);
-            s.wake.notify_all();
-        }
-        let mine = catch_unwind(AssertUnwindSafe(|| job(0)));
-        let done = started.map(|t| {
-            Clock::add(&s.clocks[0].in_jobs, t);
-            Instant::now()
-        });
-        wait_until(|| s.remaining.load(Ordering::Acquire) == 0);
-        if let Some(t) = done {
-            Clock::add(&s.clocks[0].for_helpers, t);
-        }
-        // Cleared whatever happened here, so that the next job starts clean.
-        let helper_failed = s.panicked.swap(false, Ordering::AcqRel);
-        if let Err(p) = mine {
-            resume_unwind(p);
-        }
-        if helper_failed {
-            panic!("a team thread panicked (message above)");
-        }
+        self.shared.run(self.helpers.len(), job);
     }
 
     /// `first(rank)` on every member, then, once every member is done with
@@ -274,18 +283,19 @@ impl Team {
     pub fn run_phases(&mut self, phases: &[&(dyn Fn(usize) -> bool + Sync)]) {
         if self.helpers.is_empty() {
             // Stops at the first phase that ends the job.
-            self.alone(|| phases.iter().all(|phase| phase(0)));
+            self.shared.solo_job(|| phases.iter().all(|phase| phase(0)));
             return;
         }
         let m = self.members();
-        // The clocks, when timed (the team itself is lent to `run`).
-        let timed = self.shared.timed.load(Ordering::Relaxed);
-        let shared = timed.then(|| Arc::clone(&self.shared));
+        let s = &*self.shared;
+        let timed = s.timed.load(Ordering::Relaxed);
         let arrived = AtomicUsize::new(0);
         // The first phase that any member ended (a member still at an
         // earlier barrier must not take a later phase's end for its own).
         let last_phase = AtomicUsize::new(usize::MAX);
-        self.run(&|rank| {
+        // `s.run`, not `self.run`: the job reads the clocks in `s` (one job
+        // at a time still: this holds the team mutably).
+        s.run(m - 1, &|rank| {
             for (k, phase) in phases.iter().enumerate() {
                 let done = catch_unwind(AssertUnwindSafe(|| phase(rank)));
                 if !matches!(done, Ok(true)) {
@@ -297,7 +307,7 @@ impl Team {
                     let at = timed.then(Instant::now);
                     arrived.fetch_add(1, Ordering::AcqRel);
                     wait_until(|| arrived.load(Ordering::Acquire) >= m * (k + 1));
-                    if let (Some(t), Some(s)) = (at, &shared) {
+                    if let Some(t) = at {
                         Clock::add(&s.clocks[rank].at_barriers, t);
                     }
                 }
@@ -338,7 +348,7 @@ impl Team {
         if self.helpers.is_empty() {
             // The caller alone: nothing to lend.
             let mut columns = columns;
-            self.alone(|| {
+            self.shared.solo_job(|| {
                 own(0, columns.each_mut().map(|c| &mut **c));
                 let whole = columns.each_ref().map(|c| &**c);
                 after.iter().all(|phase| phase(0, whole))
@@ -392,7 +402,9 @@ impl Team {
     pub fn map<I: Send, R: Send>(&mut self, items: Vec<I>, work: impl Fn(I) -> R + Sync) -> Vec<R> {
         let m = self.members();
         if m == 1 {
-            return self.alone(|| items.into_iter().map(work).collect());
+            return self
+                .shared
+                .solo_job(|| items.into_iter().map(work).collect());
         }
         let n = items.len();
         // One slot per item, in and out: three allocations in all, whatever
@@ -639,53 +651,57 @@ mod tests {
 
     #[test]
     fn a_timed_team_counts_each_members_work_and_its_waits() {
-        // Member `last` works 60 ms in the first phase, the others nothing;
-        // in the second the caller works 30 ms. So the others wait 60 ms at
-        // the barrier, and nobody waits at the end (the helpers are done
-        // before the caller).
+        // Three phases: member `last` works 60 ms in the first, the caller
+        // 30 ms in the second, `last` 30 ms in the third. So the others wait
+        // 60 ms at the first barrier, all but the caller 30 ms at the second,
+        // and the caller 30 ms at the end for `last` (a helper, unless the
+        // caller is alone).
         let ms = |t: f64| t * 1e3;
+        let sleep = |ms| std::thread::sleep(Duration::from_millis(ms));
         for members in [1, 2, 3] {
             let mut team = Team::new(members);
-            team.run(&|_| ()); // untimed: not counted
-            team.set_timed(true);
             let last = members - 1;
             let first = |rank: usize| {
                 if rank == last {
-                    std::thread::sleep(Duration::from_millis(60));
+                    sleep(60);
                 }
                 true
             };
             let second = |rank: usize| {
                 if rank == 0 {
-                    std::thread::sleep(Duration::from_millis(30));
+                    sleep(30);
                 }
                 true
             };
-            team.run_phases(&[&first, &second]);
+            let third = |rank: usize| {
+                if rank == last {
+                    sleep(30);
+                }
+                true
+            };
+            team.set_timed(true);
+            team.run_phases(&[&first, &second, &third]);
             let times = team.member_times();
             assert_eq!(times.len(), members);
             for (rank, t) in times.iter().enumerate() {
-                let (work, wait) = (ms(t.working), ms(t.waiting));
                 let expect = match (rank == 0, rank == last) {
-                    (true, true) => (90.0, 0.0),
-                    (true, false) => (30.0, 60.0),
-                    (false, true) => (60.0, 0.0),
-                    (false, false) => (0.0, 60.0),
+                    (true, true) => (120.0, 0.0),
+                    (true, false) => (30.0, 90.0),
+                    (false, true) => (90.0, 30.0),
+                    (false, false) => (0.0, 90.0),
                 };
-                // Sleeps last at least as asked, and (on a busy machine) some
-                // ms more; either sleep counted on the wrong side is 30 ms.
+                // A member may start late or be held up on a busy machine by
+                // some ms; any of the sleeps counted on the wrong side is 30.
+                let (work, wait) = (ms(t.working), ms(t.waiting));
                 assert!(
-                    work >= expect.0 && work < expect.0 + 15.0,
-                    "{members} members, rank {rank}: working {work} ms, expected {expect:?}"
-                );
-                assert!(
-                    wait >= expect.1 - 0.5 && wait < expect.1 + 15.0,
-                    "{members} members, rank {rank}: waiting {wait} ms, expected {expect:?}"
+                    (work - expect.0).abs() < 12.0 && (wait - expect.1).abs() < 12.0,
+                    "{members} members, rank {rank}: working {work} ms, waiting {wait} ms, \
+                     expected {expect:?}"
                 );
             }
+            // Untimed jobs add nothing.
             team.set_timed(false);
             team.run_phases(&[&first]);
-            team.set_timed(true);
             assert!(
                 team.member_times()
                     .iter()
