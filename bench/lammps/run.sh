@@ -25,8 +25,9 @@
 #   SHEARCELL    shearcell executable (default ${CARGO_TARGET_DIR:-<repo>/target}/release/shearcell)
 #   SHEARCELL_ARGS  extra arguments for `shearcell bench`
 #
-# Output: a table on stdout, DIR/results.csv (medians, one row per (N, nu, threads)) and
-# DIR/runs.csv (every run of both codes). DIR defaults to this script's folder.
+# Output: a table on stdout, DIR/results.csv (medians, one row per (N, nu, threads), with
+# each code's speed-up over its own one-thread rate) and DIR/runs.csv (every run of both
+# codes). DIR defaults to this script's folder.
 set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -199,7 +200,8 @@ def summarise(runs_csv, results_csv, note):
         return ""
     cols = ["n", "nu", "threads", "lammps_mode", "lammps_skin", "reps", "lammps_psps", "shearcell_psps", "ratio",
             "lammps_rss_bytes_per_particle", "shearcell_rss_bytes_per_particle",
-            "lammps_own_estimate_bytes_per_particle", "lammps_cpu_pct", "lammps_steps", "shearcell_steps"]
+            "lammps_own_estimate_bytes_per_particle", "lammps_cpu_pct", "lammps_steps", "shearcell_steps",
+            "lammps_speedup", "shearcell_speedup"]
     out = []
     for k in keys:
         n, nu, th = k
@@ -215,21 +217,31 @@ def summarise(runs_csv, results_csv, note):
                     "lammps_own_estimate_bytes_per_particle": le / n,
                     "lammps_cpu_pct": med("lammps", k, "cpu_pct"),
                     "lammps_steps": first("lammps", k, "steps"), "shearcell_steps": first("shearcell", k, "steps")})
+    # Each code's speed-up over its own one-thread rate at the same (N, nu): the ratio of the medians.
+    one = {(r["n"], r["nu"]): r for r in out if r["threads"] == 1}
+    for r in out:
+        base = one.get((r["n"], r["nu"]))
+        for code in ("lammps", "shearcell"):
+            b = base[f"{code}_psps"] if base and r["threads"] > 1 else float("nan")
+            r[f"{code}_speedup"] = r[f"{code}_psps"] / b if b == b and b > 0 else float("nan")
     with open(results_csv, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
         for r in out:
             w.writerow({c: (f"{r[c]:.6g}" if isinstance(r[c], float) else r[c]) for c in cols})
     def g(x, fmt):
-        return "-" if x != x else format(x, fmt)
+        return "-".rjust(int(fmt.split(".")[0])) if x != x else format(x, fmt)
     print(f"{'N':>6} {'nu':>4} {'thr':>3} {'LAMMPS p-steps/s':>16} {'shearcell p-steps/s':>19} "
-          f"{'ratio':>6} {'LAMMPS B/particle':>17} {'shearcell B/particle':>20} {'LAMMPS CPU%':>11}")
+          f"{'ratio':>6} {'LAMMPS B/particle':>17} {'shearcell B/particle':>20} {'LAMMPS CPU%':>11} "
+          f"{'LAMMPS x1thr':>12} {'shearcell x1thr':>15}")
     for r in out:
         print(f"{r['n']:>6} {r['nu']:>4} {r['threads']:>3} {g(r['lammps_psps'], '16.3e')} "
               f"{g(r['shearcell_psps'], '19.3e')} {g(r['ratio'], '6.2f')} "
               f"{g(r['lammps_rss_bytes_per_particle'], '17.0f')} {g(r['shearcell_rss_bytes_per_particle'], '20.0f')} "
-              f"{g(r['lammps_cpu_pct'], '11.1f')}")
-    print("(B/particle = peak RSS of the whole process(es) / N; LAMMPS with T MPI ranks: T x the largest rank's RSS)")
+              f"{g(r['lammps_cpu_pct'], '11.1f')} {g(r['lammps_speedup'], '12.2f')} "
+              f"{g(r['shearcell_speedup'], '15.2f')}")
+    print("(B/particle = peak RSS of the whole process(es) / N; LAMMPS with T MPI ranks: T x the largest rank's RSS;")
+    print(" x1thr = each code's rate over its own one-thread rate at the same N and nu, ratio of the medians)")
     if note:
         print(note)
 
