@@ -3,10 +3,11 @@
 use crate::cell::LeesEdwardsCell;
 use crate::forces::{PairScratch, PairTotals, accumulate};
 use crate::fused::{self, Stepped};
-use crate::integrate;
+use crate::integrate::{self, Moved};
 use crate::law::ContactLaw;
 use crate::neighbour::{CellTooSmall, VerletList};
 use crate::particles::Particles;
+use crate::run::StepGuard;
 use crate::team::{MemberTime, Team};
 use crate::thermostat::Thermostat;
 use serde::{Deserialize, Serialize};
@@ -71,13 +72,15 @@ pub trait Simulation: Send {
     /// Take one step; tally pair sums when `tally` is set. Afterwards the
     /// velocities are those of the full step.
     fn step(&mut self, tally: bool);
-    /// Take one step nobody looks at: no tally, and its last half kick is left
-    /// pending, to be fused into the first half kick of the next step (one pass
-    /// over the particles instead of two). Until then `world()` shows
-    /// velocities half a kick behind, `v - f dt / 2m`; positions are exact.
-    /// [`step`](Self::step), [`world_mut`](Self::world_mut) and a saved state
-    /// all account for it.
-    fn step_unobserved(&mut self);
+    /// Take up to `steps` steps nobody looks at, fewer when `guard` trips
+    /// after one (the last one taken); returns the steps taken. No tally, and
+    /// each step's last half kick is left pending, to be fused into the first
+    /// half kick of the next step (one pass over the particles instead of
+    /// two). Until then `world()` shows velocities half a kick behind, `v - f
+    /// dt / 2m`; positions are exact. [`step`](Self::step),
+    /// [`world_mut`](Self::world_mut) and a saved state all account for it.
+    /// Without a thermostat the steps run as few team jobs ([`fused`]).
+    fn steps_unobserved(&mut self, steps: u64, guard: &StepGuard) -> u64;
     /// The state.
     fn world(&self) -> &World;
     /// The state, to change from outside (tests, tools). Forces and the
@@ -135,14 +138,10 @@ struct Stopwatch(Option<std::time::Instant>);
 
 impl Stopwatch {
     fn lap(&mut self, phase: &mut f64) {
-        self.lap_at(std::time::Instant::now(), phase);
-    }
-
-    /// A lap that ended at `at` (not before the last one).
-    fn lap_at(&mut self, at: std::time::Instant, phase: &mut f64) {
         if let Some(last) = self.0 {
-            *phase += at.saturating_duration_since(last).as_secs_f64();
-            self.0 = Some(at.max(last));
+            let now = std::time::Instant::now();
+            *phase += now.saturating_duration_since(last).as_secs_f64();
+            self.0 = Some(now);
         }
     }
 }
@@ -270,35 +269,104 @@ impl<L: ContactLaw> Engine<L> {
         )
     }
 
-    /// Kick by `h`, drift, and, unless that made the inner list stale, run
-    /// the pair loop: one job on the team ([`fused`]). Keeps the neighbour
-    /// list's displacement bookkeeping.
-    fn kick_drift_forces(&mut self, h: f64, tally: bool) -> Stepped {
+    /// Up to `steps` velocity-Verlet steps fused in team jobs ([`fused`]),
+    /// the first kicking by `first_kick`: fewer when `stop_after(moved,
+    /// overlap)` says so after one. The last second half kick is left to the
+    /// caller.
+    fn fused_steps(
+        &mut self,
+        steps: usize,
+        first_kick: f64,
+        tally: bool,
+        stop_after: &(dyn Fn(Moved, f64) -> bool + Sync),
+    ) -> usize {
+        let (mut done, mut kick) = (0, first_kick);
+        while done < steps {
+            let stepped = self.fused_job(steps - done, kick, tally, stop_after);
+            done += stepped.steps;
+            let mut clock = Stopwatch(stepped.phases.2);
+            let mut phases = self.profile.unwrap_or_default();
+            phases.integration += stepped.phases.0;
+            phases.forces += stepped.phases.1;
+            if stepped.stale {
+                // The step's pair loop, after a rebuild of the list.
+                self.rebuild_lists();
+                clock.lap(&mut phases.neighbour);
+                self.last = self.forces(tally);
+                clock.lap(&mut phases.forces);
+                let w = &mut self.world;
+                w.time += self.dt;
+                w.step += 1;
+                w.dissipated += self.last.dissipated;
+                w.collisions += self.last.new_contacts;
+                done += 1;
+            }
+            if self.profile.is_some() {
+                self.profile = Some(phases);
+            }
+            let stopped = match stepped.stale {
+                true => stop_after(stepped.moved, self.last.max_overlap.0),
+                false => done < steps,
+            };
+            if stopped {
+                break;
+            }
+            kick = self.dt;
+        }
+        done
+    }
+
+    /// One job of [`fused_steps`](Self::fused_steps): the steps up to one
+    /// whose drift makes the inner list stale, or one to stop after. Keeps
+    /// the world's and the neighbour list's bookkeeping.
+    fn fused_job(
+        &mut self,
+        steps: usize,
+        first_kick: f64,
+        tally: bool,
+        stop_after: &(dyn Fn(Moved, f64) -> bool + Sync),
+    ) -> Stepped {
         let pass = if tally {
             fused::kick_drift_forces::<L, true>
         } else {
             fused::kick_drift_forces::<L, false>
         };
-        let age = self.list.age + self.dt;
         let fresh = std::mem::take(&mut self.list.fresh);
         let mut displacement = std::mem::take(&mut self.list.displacement);
         let w = &mut self.world;
         let (list, shear_rate) = (&self.list, w.cell.shear_rate);
+        let plan = fused::Plan {
+            steps,
+            start: (&w.cell, list.age),
+            first_kick,
+            dt: self.dt,
+            dissipated: w.dissipated,
+            fresh,
+            stale: &|moved, age| list.stale_after(moved.displacement_sq, age, shear_rate),
+            stop_after,
+            timed: self.profile.is_some(),
+        };
         let stepped = pass(
             &self.law,
             &mut w.particles,
-            (&w.cell, list),
-            (&mut displacement, fresh),
+            (list, &mut displacement),
             &mut self.history,
-            (h, self.dt),
-            &|moved| list.stale_after(moved.displacement_sq, age, shear_rate),
-            self.profile.is_some(),
+            &plan,
             (&mut self.scratch, &mut self.team),
         );
         self.list.displacement = displacement;
         self.list.largest_displacement_sq = stepped.moved.displacement_sq;
-        self.list.age = age;
+        (w.cell, self.list.age) = stepped.end.clone();
         self.largest_step_sq = stepped.moved.step_sq;
+        for _ in 0..stepped.steps {
+            w.time += self.dt;
+        }
+        w.step += stepped.steps as u64;
+        w.dissipated = stepped.dissipated;
+        w.collisions += stepped.new_contacts;
+        if stepped.steps > 0 {
+            self.last = stepped.pairs;
+        }
         stepped
     }
 
@@ -323,10 +391,9 @@ impl<L: ContactLaw> Engine<L> {
     /// One velocity-Verlet step; the second half kick is left pending unless
     /// `sync` (or a thermostat, which needs full-step velocities).
     fn advance(&mut self, tally: bool, sync: bool) {
-        let mut phases = self.profile.unwrap_or_default();
-        let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
         let half = 0.5 * self.dt;
-        self.world.cell.advance(self.dt);
+        let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
+        let mut kicks = 0.0;
         // The thermostat acts after each half kick, so that the drift uses
         // velocities already held at the target (after the whole step only,
         // the error under shear is first order in dt). Without one, the first
@@ -340,24 +407,10 @@ impl<L: ContactLaw> Engine<L> {
         } else {
             half
         };
+        clock.lap(&mut kicks);
         self.kick_pending = false;
-        let stepped = self.kick_drift_forces(kick, tally);
-        if let Some(drifted) = stepped.drifted {
-            clock.lap_at(drifted, &mut phases.integration);
-        }
-        self.last = match stepped.pairs {
-            Some(pairs) => {
-                clock.lap(&mut phases.forces);
-                pairs
-            }
-            None => {
-                self.rebuild_lists();
-                clock.lap(&mut phases.neighbour);
-                let pairs = self.forces(tally);
-                clock.lap(&mut phases.forces);
-                pairs
-            }
-        };
+        self.fused_steps(1, kick, tally, &|_, _| false);
+        let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
         if let Some(t) = &self.thermostat {
             integrate::kick(&mut self.world.particles, half, &mut self.team);
             t.apply(&mut self.world);
@@ -366,15 +419,10 @@ impl<L: ContactLaw> Engine<L> {
         } else {
             self.kick_pending = true;
         }
-        clock.lap(&mut phases.integration);
-        if self.profile.is_some() {
-            self.profile = Some(phases);
+        clock.lap(&mut kicks);
+        if let Some(p) = &mut self.profile {
+            p.integration += kicks;
         }
-        let w = &mut self.world;
-        w.time += self.dt;
-        w.step += 1;
-        w.dissipated += self.last.dissipated;
-        w.collisions += self.last.new_contacts;
     }
 
     /// Apply a pending half kick, so that the velocities are at the full step.
@@ -391,8 +439,30 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         self.advance(tally, true);
     }
 
-    fn step_unobserved(&mut self) {
-        self.advance(false, false);
+    fn steps_unobserved(&mut self, steps: u64, guard: &StepGuard) -> u64 {
+        let skin = self.list.inner_skin;
+        if self.thermostat.is_some() {
+            // Its kicks come between the drifts: a step at a time.
+            for k in 1..=steps {
+                self.advance(false, false);
+                if guard.trips(self.largest_step(), skin, self.last.max_overlap.0) {
+                    return k;
+                }
+            }
+            return steps;
+        }
+        if steps == 0 {
+            return 0;
+        }
+        let kick = if self.kick_pending {
+            self.dt
+        } else {
+            0.5 * self.dt
+        };
+        let stop_after = |moved: Moved, overlap| guard.trips(moved.step_sq.sqrt(), skin, overlap);
+        let done = self.fused_steps(steps as usize, kick, false, &stop_after);
+        self.kick_pending = true;
+        done as u64
     }
 
     fn world(&self) -> &World {
@@ -573,7 +643,7 @@ mod tests {
         let (mut kept, mut pairs, mut buffers) = (Vec::new(), Vec::new(), Vec::new());
         for round in 0..4 {
             for _ in 0..200 {
-                e.step_unobserved();
+                e.steps_unobserved(1, &StepGuard::default());
             }
             // Every other round ends on a full step: no half kick pending.
             if round % 2 == 1 {
@@ -603,7 +673,7 @@ mod tests {
             if step % 3 == 0 {
                 e.step(false);
             } else {
-                e.step_unobserved();
+                e.steps_unobserved(1, &StepGuard::default());
             }
             let (cell, pos) = (&e.world.cell, &e.world.particles.position);
             let n = pos.len();
@@ -627,5 +697,94 @@ mod tests {
             "{} {inner_builds}",
             e.list.builds
         );
+    }
+
+    /// 4913 spheres at nu = 0.5 on a cubic lattice, hot and sheared: enough
+    /// for the team to share them out.
+    fn dense_sheared_large(members: usize) -> Engine<Spring> {
+        let n_side = 17;
+        let n = n_side * n_side * n_side;
+        let edge = (n as f64 * std::f64::consts::PI / 6.0 / 0.5f64).cbrt();
+        let cell = LeesEdwardsCell::new(DVec3::splat(edge), 5.0);
+        let mut p = Particles::uniform(n, 1.0, 1.0);
+        let a = edge / n_side as f64;
+        for (k, r) in p.position.iter_mut().enumerate() {
+            let (x, y, z) = (k % n_side, (k / n_side) % n_side, k / (n_side * n_side));
+            *r = (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * a;
+        }
+        p.velocity = thermal_velocities(5, &p.position, &cell, 3.0);
+        let mut e =
+            Engine::new(Spring, World::new(p, cell), 1e-4, (0.3, 0.02), None).expect("fits");
+        e.team = Team::new(members);
+        e
+    }
+
+    /// Everything a step changes, as bits.
+    fn state_bits(e: &Engine<Spring>) -> (Vec<[u64; 9]>, [u64; 4], u64) {
+        let p = &e.world.particles;
+        let bits = |v: DVec3| v.to_array().map(f64::to_bits);
+        let rows = (0..p.len())
+            .map(|i| {
+                let [a, b, c] = bits(p.position[i]);
+                let [d, f, g] = bits(p.velocity[i]);
+                let [h, k, l] = bits(p.force[i]);
+                [a, b, c, d, f, g, h, k, l]
+            })
+            .collect();
+        let w = &e.world;
+        let totals = [w.time, w.dissipated, w.cell.offset, e.last.dissipated].map(f64::to_bits);
+        (rows, totals, w.collisions)
+    }
+
+    #[test]
+    fn a_stretch_of_fused_steps_gives_the_bits_of_steps_taken_one_by_one() {
+        // 300 steps in one call on a team of three, against one call per
+        // step on the caller alone; the inner list goes stale many times on
+        // the way (each ending a job and rebuilt in between).
+        let mut fused = dense_sheared_large(3);
+        let mut single = dense_sheared_large(1);
+        let guard = StepGuard::default();
+        let builds = fused.list.inner_builds;
+        assert_eq!(fused.steps_unobserved(300, &guard), 300);
+        for _ in 0..300 {
+            assert_eq!(single.steps_unobserved(1, &guard), 1);
+        }
+        assert!(
+            fused.list.inner_builds > builds + 10,
+            "{}",
+            fused.list.inner_builds
+        );
+        assert_eq!(fused.world.step, single.world.step);
+        assert_eq!(fused.list.inner_builds, single.list.inner_builds);
+        assert!(state_bits(&fused) == state_bits(&single), "the runs differ");
+        // And a full step after each, synchronising the velocities.
+        fused.step(true);
+        single.step(true);
+        assert!(state_bits(&fused) == state_bits(&single), "the runs differ");
+        assert_eq!(fused.pairs(), single.pairs());
+    }
+
+    #[test]
+    fn fused_steps_stop_after_the_first_step_a_guard_trips_on() {
+        // The overlap limit is passed some steps in: a fused stretch stops
+        // right after that step, as a run checking after each step would.
+        let mut probe = dense_sheared_large(1);
+        let mut largest = Vec::new();
+        for _ in 0..60 {
+            probe.steps_unobserved(1, &StepGuard::default());
+            largest.push(probe.last.max_overlap.0);
+        }
+        let limit = 0.5 * (largest[0] + largest.iter().copied().fold(0.0, f64::max));
+        let first = largest.iter().position(|&o| o > limit).expect("trips") + 1;
+        assert!(first > 1, "{largest:?}");
+        let guard = StepGuard {
+            overlap_limit: Some(limit),
+        };
+        for members in [1, 2] {
+            let mut e = dense_sheared_large(members);
+            assert_eq!(e.steps_unobserved(60, &guard), first as u64, "{members}");
+            assert!(guard.overlapped(e.pairs().max_overlap.0));
+            assert_eq!(e.world.step, first as u64);
+        }
     }
 }

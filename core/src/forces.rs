@@ -8,10 +8,10 @@ use crate::cell::LeesEdwardsCell;
 use crate::law::{ContactLaw, PairState};
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
-use crate::team::{Team, block_of_rows, lock};
+use crate::team::{Cycle, Next, Team, block_of_rows, lock};
 use glam::{DMat3, DVec3};
 use std::ops::Range;
-use std::sync::{Mutex, OnceLock};
+use std::sync::Mutex;
 
 /// Sums over pairs from one force evaluation.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -53,33 +53,51 @@ pub const CHUNK: usize = 1024;
 /// building) run in parallel.
 pub const PARALLEL_MIN: usize = 4 * CHUNK;
 
-/// Reused buffers of the pair loop.
+/// What a chunk of the pair loop leaves for the others: its sums, and its
+/// reactions on other chunks' particles.
 #[derive(Clone, Debug, Default)]
-pub struct PairScratch {
-    /// Per chunk: forces on particles outside the chunk, applied after all
-    /// chunks in chunk order.
-    spill: Vec<Vec<(u32, DVec3)>>,
+pub struct ChunkOut {
+    totals: PairTotals,
+    spill: Spill,
+    /// The particles `spill` falls on.
+    targets: Range<usize>,
 }
 
-/// The read-only inputs of the pair loop, apart from the positions and
-/// velocities (which a fused pass lends out for the drift first).
+impl ChunkOut {
+    /// The largest overlap of the chunk's pairs.
+    pub fn max_overlap(&self) -> f64 {
+        self.totals.max_overlap.0
+    }
+}
+
+/// Reused buffers of the pair loop: a [`ChunkOut`] per chunk.
+#[derive(Clone, Debug, Default)]
+pub struct PairScratch {
+    chunks: Vec<ChunkOut>,
+}
+
+impl PairScratch {
+    /// The records of a pass over `n` particles (their spill lists keep
+    /// their room from pass to pass).
+    pub fn records(&mut self, n: usize) -> &mut [ChunkOut] {
+        self.chunks
+            .resize_with(n.div_ceil(CHUNK), ChunkOut::default);
+        &mut self.chunks
+    }
+}
+
+/// The read-only inputs of the pair loop, apart from the cell, the positions
+/// and the velocities (which change from step to step of a fused run).
 struct Inputs<'a, L> {
     law: &'a L,
     mass: &'a [f64],
     radius: &'a [f64],
-    cell: &'a LeesEdwardsCell,
     list: &'a VerletList,
     dt: f64,
 }
 
-/// The number of inner-list pairs in rows of chunk `c`.
-fn pairs_of(list: &VerletList, c: usize, n: usize) -> usize {
-    let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-    (list.start[hi] - list.start[lo]) as usize
-}
-
 /// Zero the forces, then add every listed pair's force: a [`ForcePass`] on
-/// the team, in two halves.
+/// the team, in one round of [`Team::run_cycles`].
 pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
@@ -90,11 +108,22 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> PairTotals {
     let (position, velocity, columns) = Columns::split(particles);
-    let pass = ForcePass::<L, TALLY>::new(law, columns, (cell, list), history, dt, scratch, team);
-    team.run_in_two(&|rank| pass.rows(rank, position, velocity), &|rank| {
-        pass.add_spills(rank)
-    });
-    pass.finish(scratch)
+    let n = position.len();
+    let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
+    team.run_cycles(
+        ([position, velocity], CHUNK),
+        scratch.records(n),
+        1,
+        Cycle {
+            own: None,
+            read: &|rank, _, [r, v], mine| {
+                pass.rows(rank, cell, (r, v), mine);
+                Next::Go
+            },
+            tail: &|rank, _, all| pass.add_spills(rank, all),
+        },
+    );
+    totals(&scratch.chunks)
 }
 
 /// The particle columns a [`ForcePass`] writes or reads besides positions
@@ -128,66 +157,70 @@ impl<'a> Columns<'a> {
     }
 }
 
-/// A chunk's own slices: its forces, its pairs' history, its spilled
-/// reactions.
-type Part<'a, H> = (&'a mut [DVec3], &'a mut [H], Spill);
+/// A member's own rows of the forces and its rows' pair history.
+pub struct Own<'a, H> {
+    /// Forces on the member's particles.
+    pub force: &'a mut [DVec3],
+    history: &'a mut [H],
+}
 
-/// One evaluation of the pair loop, spread over a team.
+/// The pair loop over a team, once or once per step of a fused run.
 ///
 /// Rows of the half list are processed in fixed chunks of [`CHUNK`]
 /// particles, each member taking its block of chunks (see
 /// [`block_of_rows`]). Inside a chunk, the reaction on a partner in the same
-/// chunk is added at once; a reaction on another chunk's particle is spilled,
-/// and added once all chunks are done, in chunk order, by the member that owns
-/// the particle ([`add_spills`](Self::add_spills), after a barrier): so every
-/// particle's sum runs in the same order on any number of threads, and no
-/// thread writes another's force lines.
+/// chunk is added at once; a reaction on another chunk's particle is spilled
+/// into the chunk's [`ChunkOut`], and added once all chunks are done, in
+/// chunk order, by the member that owns the particle
+/// ([`add_spills`](Self::add_spills), after a barrier): so every particle's
+/// sum runs in the same order on any number of threads, and no thread writes
+/// another's force lines.
 pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
     inputs: Inputs<'a, L>,
-    /// Each chunk's slices (lent out for the pass), locked by the member that
-    /// owns the chunk: nobody else touches them.
-    parts: Vec<Mutex<Part<'a, L::History>>>,
-    /// What each chunk leaves for the others, published once it is done:
-    /// its sums, its spilled reactions and the particles they fall on.
-    done: Vec<OnceLock<(PairTotals, Spill, Range<usize>)>>,
+    /// Each member's forces and history (lent out for the pass), locked by
+    /// that member only.
+    own: Vec<Mutex<Own<'a, L::History>>>,
     /// Members of the team (each takes its [`block_of_rows`] of chunks).
     members: usize,
     n: usize,
 }
 
 impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
-    /// Lend out the forces and the history for one pass, chunk by chunk.
+    /// Lend out the forces and the history, member by member.
     pub fn new(
         law: &'a L,
         columns: Columns<'a>,
-        (cell, list): (&'a LeesEdwardsCell, &'a VerletList),
+        list: &'a VerletList,
         history: &'a mut [L::History],
         dt: f64,
-        scratch: &mut PairScratch,
         team: &Team,
     ) -> Self {
-        let n = columns.force.len();
-        let chunks = n.div_ceil(CHUNK);
-        scratch.spill.resize_with(chunks, Vec::new);
-        let mut parts = Vec::with_capacity(chunks);
-        let mut h_rest = history;
-        for (f, spill) in columns.force.chunks_mut(CHUNK).zip(&mut scratch.spill) {
-            let (h, hs) = h_rest.split_at_mut(pairs_of(list, parts.len(), n));
-            h_rest = hs;
-            parts.push(Mutex::new((f, h, std::mem::take(spill))));
-        }
+        let (n, members) = (columns.force.len(), team.members());
+        let (mut force, mut history) = (columns.force, history);
+        let own = (0..members)
+            .map(|rank| {
+                let rows = block_of_rows(rank, members, n, CHUNK);
+                let rows = (rows.start * CHUNK).min(n)..(rows.end * CHUNK).min(n);
+                let pairs = (list.start[rows.end] - list.start[rows.start]) as usize;
+                let (f, f_rest) = std::mem::take(&mut force).split_at_mut(rows.len());
+                let (h, h_rest) = std::mem::take(&mut history).split_at_mut(pairs);
+                (force, history) = (f_rest, h_rest);
+                Mutex::new(Own {
+                    force: f,
+                    history: h,
+                })
+            })
+            .collect();
         Self {
             inputs: Inputs {
                 law,
                 mass: columns.mass,
                 radius: columns.radius,
-                cell,
                 list,
                 dt,
             },
-            parts,
-            done: (0..chunks).map(|_| OnceLock::new()).collect(),
-            members: team.members(),
+            own,
+            members,
             n,
         }
     }
@@ -197,70 +230,66 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         block_of_rows(rank, self.members, self.n, CHUNK)
     }
 
-    /// The forces of chunk `c` as they stand (before this pass: the last
-    /// pass's), for a kick on the same member before its pair loop.
-    pub fn force_of(&self, c: usize) -> std::sync::MutexGuard<'_, Part<'a, L::History>> {
-        lock(&self.parts[c])
+    /// Member `rank`'s forces as they stand (before a pass: the last
+    /// pass's), for a kick on that member.
+    pub fn own(&self, rank: usize) -> std::sync::MutexGuard<'_, Own<'a, L::History>> {
+        lock(&self.own[rank])
     }
 
-    /// First half, on member `rank`: the pair loop over its rows.
-    pub fn rows(&self, rank: usize, position: &[DVec3], velocity: &[DVec3]) {
-        for c in self.chunks(rank) {
-            let mut part = lock(&self.parts[c]);
-            let (f, h, spill) = &mut *part;
-            let sums =
-                chunk::<L, TALLY>(&self.inputs, (position, velocity), c * CHUNK, f, h, spill);
-            let targets = targets(spill);
-            self.done[c]
-                .set((sums, std::mem::take(spill), targets))
-                .expect("each chunk is done once");
+    /// The pair loop over member `rank`'s rows in `cell`, into the records
+    /// of its chunks (`mine`).
+    pub fn rows(
+        &self,
+        rank: usize,
+        cell: &LeesEdwardsCell,
+        moved: (&[DVec3], &[DVec3]),
+        mine: &mut [ChunkOut],
+    ) {
+        let start = &self.inputs.list.start;
+        let chunks = self.chunks(rank);
+        let (first_row, first_pair) = (chunks.start * CHUNK, start[chunks.start * CHUNK]);
+        let mut own = self.own(rank);
+        let Own { force, history } = &mut *own;
+        for (c, out) in chunks.zip(mine) {
+            let rows = c * CHUNK..((c + 1) * CHUNK).min(self.n);
+            let pairs = start[rows.start] - first_pair..start[rows.end] - first_pair;
+            let f = &mut force[rows.start - first_row..rows.end - first_row];
+            let h = &mut history[pairs.start as usize..pairs.end as usize];
+            out.totals =
+                chunk::<L, TALLY>(&self.inputs, cell, moved, rows.start, f, h, &mut out.spill);
+            out.targets = targets(&out.spill);
         }
     }
 
-    /// Second half, on member `rank` once every member is done with the
-    /// first: the spilled reactions onto its own particles (from the chunks
-    /// whose lists reach them: with the particles in spatial order, a chunk
-    /// spills onto the next few, so each member reads about its share of
-    /// the lists instead of all of them; the last chunks also spill across
-    /// the periodic wrap onto the first, and every member reads theirs).
-    pub fn add_spills(&self, rank: usize) {
-        if self.done.iter().all(|d| published(d).1.is_empty()) {
+    /// On member `rank` once every member has run [`rows`](Self::rows): the
+    /// spilled reactions onto its own particles (from the chunks whose lists
+    /// reach them: with the particles in spatial order, a chunk spills onto
+    /// the next few, so each member reads about its share of the lists
+    /// instead of all of them; the last chunks also spill across the
+    /// periodic wrap onto the first, and every member reads theirs).
+    pub fn add_spills(&self, rank: usize, all: &[ChunkOut]) {
+        if all.iter().all(|d| d.spill.is_empty()) {
             return;
         }
         let own = self.chunks(rank);
-        let mut mine: Vec<_> = own.clone().map(|c| lock(&self.parts[c])).collect();
         let particles = own.start * CHUNK..(own.end * CHUNK).min(self.n);
-        let spills = self
-            .done
+        let mut mine = self.own(rank);
+        let spills = all
             .iter()
-            .map(published)
-            .filter(|d| d.2.start < particles.end && particles.start < d.2.end)
-            .map(|d| &d.1);
-        add_spills(spills, particles.clone(), |j, f| {
-            mine[j / CHUNK - own.start].0[j % CHUNK] -= f;
-        });
+            .filter(|d| d.targets.start < particles.end && particles.start < d.targets.end)
+            .map(|d| &d.spill);
+        let first = particles.start;
+        add_spills(spills, particles.clone(), |j, f| mine.force[j - first] -= f);
     }
+}
 
-    /// The sums of the pass, in chunk order (nothing if the pass did not
-    /// run); the spill buffers go back to `scratch` for the next pass.
-    pub fn finish(self, scratch: &mut PairScratch) -> PairTotals {
-        let mut totals = PairTotals::default();
-        for ((d, part), kept) in self
-            .done
-            .into_iter()
-            .zip(self.parts)
-            .zip(&mut scratch.spill)
-        {
-            *kept = match d.into_inner() {
-                Some((sums, spill, _)) => {
-                    totals.merge(&sums);
-                    spill
-                }
-                None => part.into_inner().unwrap_or_else(|e| e.into_inner()).2,
-            };
-        }
-        totals
+/// The sums of a pass, chunk by chunk in chunk order.
+pub fn totals(all: &[ChunkOut]) -> PairTotals {
+    let mut totals = PairTotals::default();
+    for d in all {
+        totals.merge(&d.totals);
     }
+    totals
 }
 
 /// A chunk's reactions on other chunks' particles: `(j, f)`, to subtract.
@@ -292,15 +321,11 @@ fn add_spills<'a>(
     }
 }
 
-fn published<T>(cell: &OnceLock<T>) -> &T {
-    cell.get()
-        .expect("the first half of the pass is done on every member")
-}
-
 /// One chunk of rows, starting at particle `base`; `force` and `history` are
 /// the chunk's own slices. The chunk's pairs are visited in one flat loop.
 fn chunk<L: ContactLaw, const TALLY: bool>(
     inp: &Inputs<'_, L>,
+    cell: &LeesEdwardsCell,
     (position, velocity): (&[DVec3], &[DVec3]),
     base: usize,
     force: &mut [DVec3],
@@ -308,7 +333,7 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
     spill: &mut Vec<(u32, DVec3)>,
 ) -> PairTotals {
     let (mass, radius) = (inp.mass, inp.radius);
-    let (law, cell, list) = (inp.law, inp.cell, inp.list);
+    let (law, list) = (inp.law, inp.list);
     force.fill(DVec3::ZERO);
     spill.clear();
     let end = base + force.len();

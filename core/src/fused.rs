@@ -1,119 +1,198 @@
-//! The kick, the drift and the pair loop of a step in one team job.
+//! Steps of a run in one team job: kick, drift and pair loop, step after step.
 //!
 //! Each member kicks and drifts its own particles (the block of chunks it
-//! also owns in the pair loop), and, once every member has moved its
-//! particles, runs the pair loop over its own rows, then adds the reactions
-//! spilled onto its particles. One job per step instead of two: the helpers
-//! are handed work once, and there is one hand-over of the results fewer.
-//! When the drift has made the inner neighbour list stale, the job stops
-//! after it, and the caller rebuilds the list and runs the pair loop alone
-//! ([`forces::accumulate`](crate::forces::accumulate)).
+//! also owns in the pair loop); once every member has moved its particles,
+//! it runs the pair loop over its own rows; once every member is done with
+//! that, it adds the reactions spilled onto its particles and goes on to the
+//! next step's kick, with no barrier in between ([`Team::run_cycles`]). So a
+//! stretch of steps nobody observes is one job: the helpers are handed work
+//! once, and the caller has nothing to do alone between the steps. The job
+//! ends early after a drift that made the inner neighbour list stale (the
+//! caller rebuilds the list and runs that step's pair loop alone,
+//! [`forces::accumulate`](crate::forces::accumulate)), and after a step that
+//! a run-time guard stops at.
 //!
 //! The per-particle and per-pair arithmetic and its order are those of
-//! [`integrate`] and [`crate::forces`]: the same bits as a kick-drift followed by a
-//! separate pair loop, on any number of threads.
+//! [`integrate`] and [`crate::forces`], and each member advances the cell and
+//! the list's age as stepping one by one does: the same bits as a kick-drift
+//! followed by a separate pair loop, step after step, on any number of
+//! threads.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{CHUNK, Columns, ForcePass, PairScratch, PairTotals};
+use crate::forces::{CHUNK, ChunkOut, Columns, ForcePass, PairScratch, PairTotals, totals};
 use crate::integrate::{self, Moved};
 use crate::law::ContactLaw;
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
-use crate::team::Team;
-use crate::team::lock;
+use crate::team::{Cycle, Next, Team, lock};
 use glam::DVec3;
-use std::sync::{Mutex, OnceLock};
+use std::sync::Mutex;
 use std::time::Instant;
 
-/// What a fused step did.
-#[derive(Clone, Copy, Debug)]
-pub struct Stepped {
-    /// Largest movements of the drift.
-    pub moved: Moved,
-    /// The pair sums, or `None` when the list went stale and the pair loop
-    /// did not run.
-    pub pairs: Option<PairTotals>,
-    /// When the calling thread finished its drift, if `timed` (for the phase
-    /// timings).
-    pub drifted: Option<Instant>,
+/// What the steps of a fused job start from, and when they end.
+pub struct Plan<'a> {
+    /// Steps at most.
+    pub steps: usize,
+    /// The cell and the list's age before the first step (each step
+    /// advances both by `dt`).
+    pub start: (&'a LeesEdwardsCell, f64),
+    /// The first step's kick; later ones kick by `dt` (the last step's
+    /// second half kick and this one's first).
+    pub first_kick: f64,
+    /// Time step.
+    pub dt: f64,
+    /// Energy dissipated so far, to which each step's is added in turn.
+    pub dissipated: f64,
+    /// Whether the list's displacements count as zero before the first drift
+    /// (see [`VerletList::fresh`]).
+    pub fresh: bool,
+    /// Whether a drift of these largest movements leaves the inner list
+    /// stale at this age: the step's pair loop is then left to the caller.
+    pub stale: &'a (dyn Fn(Moved, f64) -> bool + Sync),
+    /// Whether the run stops after a step with these largest movements and
+    /// this largest overlap (of one member's pairs: any member's counts).
+    pub stop_after: &'a (dyn Fn(Moved, f64) -> bool + Sync),
+    /// Time the caller's phases.
+    pub timed: bool,
 }
 
-/// Kick by `h` and drift by `dt` (as [`integrate::kick_drift_rows`]), then, unless
-/// `stale(moved)`, zero the forces and add every listed pair's force (as
-/// [`forces::accumulate`](crate::forces::accumulate)).
+/// What a fused job did.
+#[derive(Clone, Debug)]
+pub struct Stepped {
+    /// Steps done, pair loop and all.
+    pub steps: usize,
+    /// The drift of one more step made the inner list stale; its pair loop
+    /// did not run.
+    pub stale: bool,
+    /// The cell and the list's age after the last drift.
+    pub end: (LeesEdwardsCell, f64),
+    /// Largest movements of the last drift.
+    pub moved: Moved,
+    /// The pair sums of the last step done.
+    pub pairs: PairTotals,
+    /// Energy dissipated, with the steps done added in turn.
+    pub dissipated: f64,
+    /// Contacts begun in the steps done.
+    pub new_contacts: u64,
+    /// If timed: seconds of the caller to the ends of its drifts
+    /// (integration) and from there to the ends of its steps (forces), and
+    /// the instant of its last drift's or step's end.
+    pub phases: (f64, f64, Option<Instant>),
+}
+
+/// Where a member is in the steps: its copy of the cell and the list's age.
+#[derive(Clone)]
+struct Clock {
+    cell: LeesEdwardsCell,
+    age: f64,
+}
+
+/// Up to `plan.steps` steps: kick and drift (as [`integrate::kick_drift_rows`]),
+/// then, unless that left the list stale, zero the forces and add every listed
+/// pair's force (as [`forces::accumulate`](crate::forces::accumulate)).
 ///
 /// `displacement` is the list's peculiar-displacement column, lent out here
-/// because the pair loop reads the rest of the list, and whether its entries
-/// count as zero (see [`VerletList::fresh`]).
-#[allow(clippy::too_many_arguments)]
+/// because the pair loop reads the rest of the list.
 pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
-    (cell, list): (&LeesEdwardsCell, &VerletList),
-    (displacement, fresh): (&mut [DVec3], bool),
+    (list, displacement): (&VerletList, &mut [DVec3]),
     history: &mut [L::History],
-    (h, dt): (f64, f64),
-    stale: &(dyn Fn(Moved) -> bool + Sync),
-    timed: bool,
+    plan: &Plan<'_>,
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> Stepped {
     let (position, velocity, columns) = Columns::split(particles);
-    let (n, mass) = (position.len(), columns.mass);
-    let pass = ForcePass::<L, TALLY>::new(law, columns, (cell, list), history, dt, scratch, team);
-    // Each member's largest movements folded in (the largest of all does
-    // not depend on the order).
-    let moved = Mutex::new(Moved::default());
-    let drifted = OnceLock::new();
-    let all_moved = || *lock(&moved);
-    team.run_lending(
-        [position, velocity, displacement],
-        CHUNK,
-        &|rank, [r, v, d]| {
-            let chunks = pass.chunks(rank);
-            let base = chunks.start * CHUNK;
-            let mut most = Moved::default();
-            for c in chunks {
-                let rows = c * CHUNK - base..((c + 1) * CHUNK).min(n) - base;
-                let part = pass.force_of(c);
-                let (r, v, d) = (&mut r[rows.clone()], &mut v[rows.clone()], &mut d[rows]);
-                let m = &mass[c * CHUNK..];
-                most = most.max(integrate::kick_drift_rows(
-                    r,
-                    v,
-                    (d, fresh),
-                    part.0,
-                    m,
-                    cell,
-                    h,
-                    dt,
-                ));
+    let (n, mass, dt) = (position.len(), columns.mass, plan.dt);
+    let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
+    let members = team.members();
+    let start = Clock {
+        cell: plan.start.0.clone(),
+        age: plan.start.1,
+    };
+    let clocks: Vec<_> = (0..members).map(|_| Mutex::new(start.clone())).collect();
+    let moved: Vec<_> = (0..members).map(|_| Mutex::new(Moved::default())).collect();
+    let all_moved = || moved.iter().fold(Moved::default(), |a, m| a.max(*lock(m)));
+    // Kept by the caller (member 0) alone.
+    let stepped = Mutex::new(Stepped {
+        steps: 0,
+        stale: false,
+        end: (start.cell.clone(), start.age),
+        moved: Moved::default(),
+        pairs: PairTotals::default(),
+        dissipated: plan.dissipated,
+        new_contacts: 0,
+        phases: (0.0, 0.0, plan.timed.then(Instant::now)),
+    });
+    let lap = |phase: fn(&mut Stepped) -> &mut f64| {
+        let mut s = lock(&stepped);
+        if let Some(last) = s.phases.2 {
+            let now = Instant::now();
+            *phase(&mut s) += now.saturating_duration_since(last).as_secs_f64();
+            s.phases.2 = Some(now);
+        }
+    };
+    let own = |rank: usize, c: usize, [r, v, d]: [&mut [DVec3]; 3]| {
+        let clock = {
+            let mut clock = lock(&clocks[rank]);
+            clock.cell.advance(dt);
+            clock.age += dt;
+            clock.clone()
+        };
+        let kick = if c == 0 { plan.first_kick } else { dt };
+        let first = pass.chunks(rank).start * CHUNK;
+        let f = &pass.own(rank).force;
+        let m = &mass[first..first + r.len()];
+        let fresh = plan.fresh && c == 0;
+        *lock(&moved[rank]) =
+            integrate::kick_drift_rows(r, v, (d, fresh), f, m, &clock.cell, kick, dt);
+        if rank == 0 {
+            lap(|s| &mut s.phases.0);
+        }
+    };
+    let read = |rank: usize, _, [r, v, _]: [&[DVec3]; 3], mine: &mut [ChunkOut]| {
+        let clock = lock(&clocks[rank]).clone();
+        let most = all_moved();
+        if rank == 0 {
+            let mut s = lock(&stepped);
+            s.moved = most;
+            s.end = (clock.cell.clone(), clock.age);
+        }
+        if (plan.stale)(most, clock.age) {
+            if rank == 0 {
+                lock(&stepped).stale = true;
             }
-            let mut all = lock(&moved);
-            *all = all.max(most);
-            drop(all);
-            if rank == 0 && timed {
-                let _ = drifted.set(Instant::now());
-            }
+            return Next::Stop;
+        }
+        pass.rows(rank, &clock.cell, (r, v), mine);
+        let overlap = mine.iter().map(|d| d.max_overlap()).fold(0.0, f64::max);
+        if (plan.stop_after)(most, overlap) {
+            Next::Finish
+        } else {
+            Next::Go
+        }
+    };
+    let tail = |rank: usize, c: usize, all: &[ChunkOut]| {
+        pass.add_spills(rank, all);
+        if rank == 0 {
+            let pairs = totals(all);
+            let mut s = lock(&stepped);
+            s.steps = c + 1;
+            s.pairs = pairs;
+            s.dissipated += pairs.dissipated;
+            s.new_contacts += pairs.new_contacts;
+            drop(s);
+            lap(|s| &mut s.phases.1);
+        }
+    };
+    team.run_cycles(
+        ([position, velocity, displacement], CHUNK),
+        scratch.records(n),
+        plan.steps,
+        Cycle {
+            own: Some(&own),
+            read: &read,
+            tail: &tail,
         },
-        &[
-            &|rank, [r, v, _]| {
-                if stale(all_moved()) {
-                    return false;
-                }
-                pass.rows(rank, r, v);
-                true
-            },
-            &|rank, _| {
-                pass.add_spills(rank);
-                true
-            },
-        ],
     );
-    let moved = all_moved();
-    let totals = pass.finish(scratch);
-    Stepped {
-        moved,
-        pairs: (!stale(moved)).then_some(totals),
-        drifted: drifted.into_inner(),
-    }
+    stepped.into_inner().unwrap_or_else(|e| e.into_inner())
 }

@@ -53,6 +53,33 @@ pub const RUNAWAY_WINDOW_STRAIN: f64 = 5.0;
 /// Consecutive windows of runaway heating that stop a run.
 pub const RUNAWAY_WINDOWS: u32 = 3;
 
+/// The guards of every step: a jump past the inner skin (or a NaN one) and
+/// an overlap past the limit, in one place for the run loop and for an
+/// engine that takes many steps in one go
+/// ([`Simulation::steps_unobserved`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepGuard {
+    /// The largest overlap allowed (length units), if any.
+    pub overlap_limit: Option<f64>,
+}
+
+impl StepGuard {
+    /// A step's largest move is past the skin of the list it reads.
+    pub fn jumped(largest_step: f64, skin: f64) -> bool {
+        largest_step > skin || largest_step.is_nan()
+    }
+
+    /// A pair overlaps past the limit.
+    pub fn overlapped(&self, overlap: f64) -> bool {
+        self.overlap_limit.is_some_and(|limit| overlap > limit)
+    }
+
+    /// The run stops after a step with this largest move and overlap.
+    pub fn trips(&self, largest_step: f64, skin: f64, overlap: f64) -> bool {
+        Self::jumped(largest_step, skin) || self.overlapped(overlap)
+    }
+}
+
 /// Why a run stopped early.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum Abort {
@@ -230,8 +257,15 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
     let wall_before = at.wall_seconds;
     let (warmup, production) = (p.plan.warmup_steps, p.plan.production_steps);
     let total = warmup + production;
-    let limit = p.guards.max_overlap.map(|f| f * p.context.diameter);
-    let window = p.guards.runaway_window_steps;
+    let guard = StepGuard {
+        overlap_limit: p.guards.max_overlap.map(|f| f * p.context.diameter),
+    };
+    let schedule = Schedule {
+        warmup,
+        total,
+        window: p.guards.runaway_window_steps,
+        checkpoint_every: hooks.checkpoint_every,
+    };
     let mut aborted = None;
     while at.steps_done < total {
         let g = at.steps_done;
@@ -240,38 +274,38 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
             let sample = sample_of(p.sim.as_ref(), &start, wall_before);
             p.observers.iter_mut().for_each(|o| o.begin(&sample));
         }
-        // Production step k (1-based) samples observers with k % every == 0.
-        let k = (g + 1).checked_sub(warmup).filter(|&k| k > 0);
-        let due = |o: &dyn Observer| k.is_some_and(|k| k.is_multiple_of(o.every()));
-        let window_end = window.is_some_and(|w| (g + 1).is_multiple_of(w));
-        let tally = window_end
-            || p.observers
-                .iter()
-                .any(|o| due(o.as_ref()) && o.needs_pairs());
-        let observed = p.observers.iter().any(|o| due(o.as_ref()));
-        let done = g + 1;
-        // Steps after which something reads the velocities (observers, the
-        // production start, the end) complete their last half kick; on the
-        // others it is fused into the next step's first. A checkpoint keeps a
-        // pending kick as it is, so checkpointing does not change the steps.
-        let looked_at = tally || observed || done == warmup || done == total;
-        if looked_at {
-            p.sim.step(tally);
+        let step = schedule.step(&p.observers, g);
+        if step.plain() {
+            // The steps up to the next one with more to do than the guards
+            // of every step, in one go.
+            let plain = (g..total)
+                .take_while(|&k| schedule.step(&p.observers, k).plain())
+                .count() as u64;
+            at.steps_done += p.sim.steps_unobserved(plain, &guard);
+            if let Some(a) = check_every_step(p.sim.as_ref(), &guard) {
+                aborted = Some(a);
+                break;
+            }
+            continue;
+        }
+        if step.looked_at {
+            p.sim.step(step.tally);
         } else {
-            p.sim.step_unobserved();
+            p.sim.steps_unobserved(1, &guard);
         }
         at.steps_done += 1;
-        if observed {
+        if step.observed {
             let sample = sample_of(p.sim.as_ref(), &start, wall_before);
-            for o in p.observers.iter_mut().filter(|o| due(o.as_ref())) {
+            for o in p.observers.iter_mut().filter(|o| step.due(o.as_ref())) {
                 o.observe(&sample);
             }
         }
-        if let Some(a) = check_every_step(p.sim.as_ref(), limit) {
+        if let Some(a) = check_every_step(p.sim.as_ref(), &guard) {
             aborted = Some(a);
             break;
         }
-        if let Some(a) = window_end
+        if let Some(a) = step
+            .window_end
             .then(|| watch_runaway(p.sim.as_ref(), &mut at.runaway))
             .flatten()
         {
@@ -285,10 +319,7 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
             }
             p.sim.remember_good();
         }
-        if hooks
-            .checkpoint_every
-            .is_some_and(|every| at.steps_done.is_multiple_of(every) && at.steps_done < total)
-        {
+        if schedule.checkpoint_after(at.steps_done) {
             at.wall_seconds = wall_before + start.elapsed().as_secs_f64();
             if let Ok(cp) = p.checkpoint(&at) {
                 (hooks.on_checkpoint)(&cp);
@@ -316,11 +347,11 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
     }
 }
 
-fn check_every_step(sim: &dyn Simulation, overlap_limit: Option<f64>) -> Option<Abort> {
+fn check_every_step(sim: &dyn Simulation, guard: &StepGuard) -> Option<Abort> {
     let step = sim.world().step;
     // A jump past the skin first: it is the cause of whatever else looks wrong.
     let distance = sim.largest_step();
-    if distance > sim.inner_skin() || distance.is_nan() {
+    if StepGuard::jumped(distance, sim.inner_skin()) {
         let p = &sim.world().particles;
         let dt = sim.dt();
         let moved = |a: usize| (p.velocity[a] * dt).length();
@@ -335,18 +366,88 @@ fn check_every_step(sim: &dyn Simulation, overlap_limit: Option<f64>) -> Option<
         });
     }
     let (overlap, i, j) = sim.pairs().max_overlap;
-    match overlap_limit {
-        Some(limit) if overlap > limit => {
-            let d = 2.0 * sim.world().particles.radius[i as usize];
-            Some(Abort::Overlap {
-                step,
-                i,
-                j,
-                overlap: overlap / d,
-                limit: limit / d,
-            })
-        }
-        _ => None,
+    let limit = guard.overlap_limit.filter(|_| guard.overlapped(overlap))?;
+    let d = 2.0 * sim.world().particles.radius[i as usize];
+    Some(Abort::Overlap {
+        step,
+        i,
+        j,
+        overlap: overlap / d,
+        limit: limit / d,
+    })
+}
+
+/// When the run loop does what, step by step.
+struct Schedule {
+    warmup: u64,
+    total: u64,
+    /// Steps per window of the steady-state guard.
+    window: Option<u64>,
+    checkpoint_every: Option<u64>,
+}
+
+/// What the run does around one step.
+struct StepPlan {
+    /// Production step k (1-based), if it is one.
+    production: Option<u64>,
+    /// Pair sums are tallied (an observer or the steady-state guard needs them).
+    tally: bool,
+    /// Some observer samples after it.
+    observed: bool,
+    /// Something reads the velocities after it.
+    looked_at: bool,
+    /// It ends a window of the steady-state guard.
+    window_end: bool,
+    /// A scan for non-finite values, a checkpoint or a progress report
+    /// follows it.
+    after: bool,
+}
+
+impl Schedule {
+    /// The step taken after `done` steps.
+    fn step(&self, observers: &[Box<dyn Observer>], done: u64) -> StepPlan {
+        let production = (done + 1).checked_sub(self.warmup).filter(|&k| k > 0);
+        let mut plan = StepPlan {
+            production,
+            tally: false,
+            observed: false,
+            looked_at: false,
+            window_end: self.window.is_some_and(|w| (done + 1).is_multiple_of(w)),
+            after: false,
+        };
+        let mut due = observers.iter().filter(|o| plan.due(o.as_ref()));
+        let (observed, tally) = (due.clone().next().is_some(), due.any(|o| o.needs_pairs()));
+        plan.observed = observed;
+        plan.tally = plan.window_end || tally;
+        // Steps after which something reads the velocities (observers, the
+        // production start, the end) complete their last half kick; on the
+        // others it is fused into the next step's first. A checkpoint keeps a
+        // pending kick as it is, so checkpointing does not change the steps.
+        let after = done + 1;
+        plan.looked_at = plan.tally || plan.observed || after == self.warmup || after == self.total;
+        plan.after = after.is_multiple_of(GUARD_EVERY)
+            || self.checkpoint_after(after)
+            || after.is_multiple_of(PROGRESS_EVERY);
+        plan
+    }
+
+    /// A checkpoint is written after `done` steps.
+    fn checkpoint_after(&self, done: u64) -> bool {
+        self.checkpoint_every
+            .is_some_and(|every| done.is_multiple_of(every) && done < self.total)
+    }
+}
+
+impl StepPlan {
+    /// Observer `o` samples after the step: production step k samples
+    /// observers with k % every == 0.
+    fn due(&self, o: &dyn Observer) -> bool {
+        self.production.is_some_and(|k| k.is_multiple_of(o.every()))
+    }
+
+    /// Nothing around the step but the guards of every step.
+    fn plain(&self) -> bool {
+        !(self.looked_at || self.window_end || self.after)
     }
 }
 

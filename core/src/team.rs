@@ -21,10 +21,17 @@
 //! its work and its waits in the jobs ([`Team::member_times`]): the figures
 //! that show what a second thread costs and gains.
 //!
+//! A stretch of steps nobody observes runs as one job of many rounds
+//! ([`Team::run_cycles`]): two barriers per step, instead of handing the
+//! helpers a job per step and finishing it (the caller's serial part between
+//! two such jobs, 2-4 us per step at N = 8000, left the helper idle).
+//!
 //! One of two modules with `unsafe` code (the workspace denies it elsewhere;
 //! the other is [`prefetch`](crate::prefetch)): a
 //! job borrows the caller's data, so its lifetime is erased while the helpers
-//! run it, and [`Team::run`] waits for all of them before it returns.
+//! run it, and [`Team::run`] waits for all of them before it returns; and
+//! [`Team::run_cycles`] lends each member its own rows of columns that all
+//! members read whole after the next barrier.
 #![allow(unsafe_code)]
 
 use crate::forces::PARALLEL_MIN;
@@ -257,87 +264,32 @@ impl Team {
         self.shared.run(self.helpers.len(), job);
     }
 
-    /// `first(rank)` on every member, then, once every member is done with
-    /// it, `then(rank)` on every member: one job with a barrier inside, for a
-    /// pass whose second half reads what all members wrote in the first.
-    /// If `first` panics anywhere, no member runs `then`, and the panic is
-    /// raised here.
-    pub fn run_in_two(&mut self, first: &(dyn Fn(usize) + Sync), then: &(dyn Fn(usize) + Sync)) {
-        self.run_phases(&[
-            &|rank| {
-                first(rank);
-                true
-            },
-            &|rank| {
-                then(rank);
-                true
-            },
-        ]);
-    }
-
-    /// One job in phases with a barrier between them: `phases[k](rank)` runs
-    /// on every member once every member is done with phase `k - 1`. When a
-    /// phase returns `false` or panics on any member, no member runs the
-    /// phases after it (so members agree on where the job ends); a panic is
-    /// raised here.
-    pub fn run_phases(&mut self, phases: &[&(dyn Fn(usize) -> bool + Sync)]) {
-        if self.helpers.is_empty() {
-            // Stops at the first phase that ends the job.
-            self.shared.solo_job(|| phases.iter().all(|phase| phase(0)));
-            return;
-        }
-        let m = self.members();
-        let s = &*self.shared;
-        let timed = s.timed.load(Ordering::Relaxed);
-        let arrived = AtomicUsize::new(0);
-        // The first phase that any member ended (a member still at an
-        // earlier barrier must not take a later phase's end for its own).
-        let last_phase = AtomicUsize::new(usize::MAX);
-        // `s.run`, not `self.run`: the job reads the clocks in `s` (one job
-        // at a time still: this holds the team mutably).
-        s.run(m - 1, &|rank| {
-            for (k, phase) in phases.iter().enumerate() {
-                let done = catch_unwind(AssertUnwindSafe(|| phase(rank)));
-                if !matches!(done, Ok(true)) {
-                    last_phase.fetch_min(k, Ordering::AcqRel);
-                }
-                if k + 1 < phases.len() {
-                    // Every member arrives, also after a panic, so none waits
-                    // forever.
-                    let at = timed.then(Instant::now);
-                    arrived.fetch_add(1, Ordering::AcqRel);
-                    wait_until(|| arrived.load(Ordering::Acquire) >= m * (k + 1));
-                    if let Some(t) = at {
-                        Clock::add(&s.clocks[rank].at_barriers, t);
-                    }
-                }
-                if let Err(p) = done {
-                    resume_unwind(p);
-                }
-                if last_phase.load(Ordering::Acquire) <= k {
-                    return;
-                }
-            }
-        });
-    }
-
-    /// A job in phases over `columns` of equal length, cut into chunks of
-    /// `unit` rows: in the first phase, `own(rank, mine)` gets member
-    /// `rank`'s block of chunks (see [`block_of_rows`]) of every column
-    /// to write; in each later phase, `after[k](rank, whole)` gets every
-    /// column whole, to read (what all members wrote is there: a barrier
-    /// comes between the phases). An `after` phase returning `false` ends the
-    /// job as in [`run_phases`](Self::run_phases).
+    /// Up to `cycles` rounds of a [`Cycle`]'s phases in one job: `own`, a
+    /// barrier, `read`, a barrier, `tail`, and on to the next round's `own`
+    /// with no barrier in between (without `own`, a barrier after `tail`
+    /// instead). `columns` (of equal length, in chunks of `unit` rows) and
+    /// `records` (one per chunk) are lent out: each member writes its own
+    /// [`block_of_rows`] of chunks, of the columns in `own` and of the
+    /// records in `read`; all read the columns whole in `read` and the
+    /// records whole in `tail`. A barrier always comes between a member's
+    /// writes and anybody's reads of them, and the other way round.
     ///
-    /// This lends each member its own rows of columns that every member reads
-    /// whole right after, within one job (a drift, then a pair loop over the
-    /// moved positions), without a second job.
-    pub fn run_lending<T: Send + Sync, const K: usize>(
+    /// The job ends after the round's `tail` when `read` returns
+    /// [`Next::Finish`] on any member, right after `read` on [`Next::Stop`],
+    /// so members agree on where it ends. A panic anywhere ends the job too
+    /// and is raised here (the member that panicked still goes through the
+    /// barriers up to the end, so that none waits forever).
+    ///
+    /// This is a run of molecular-dynamics steps in one job: each member
+    /// drifts its own particles, the pair loop reads all the moved positions
+    /// and leaves each chunk's reactions on other chunks' particles, and each
+    /// member adds those that fall on its own.
+    pub fn run_cycles<T: Send + Sync, U: Send + Sync, const K: usize>(
         &mut self,
-        columns: [&mut [T]; K],
-        unit: usize,
-        own: &(dyn Fn(usize, [&mut [T]; K]) + Sync),
-        after: &[&Reader<'_, T, K>],
+        (columns, unit): ([&mut [T]; K], usize),
+        records: &mut [U],
+        cycles: usize,
+        cycle: Cycle<'_, T, U, K>,
     ) {
         let len = columns.first().map_or(0, |c| c.len());
         assert!(
@@ -345,56 +297,136 @@ impl Team {
             "lent columns differ in length"
         );
         assert!(unit > 0, "lent rows come in chunks of at least one");
+        assert_eq!(records.len(), len.div_ceil(unit), "one record per chunk");
         if self.helpers.is_empty() {
-            // The caller alone: nothing to lend.
             let mut columns = columns;
             self.shared.solo_job(|| {
-                own(0, columns.each_mut().map(|c| &mut **c));
-                let whole = columns.each_ref().map(|c| &**c);
-                after.iter().all(|phase| phase(0, whole))
+                for c in 0..cycles {
+                    if let Some(own) = cycle.own {
+                        own(0, c, columns.each_mut().map(|c| &mut **c));
+                    }
+                    let next = (cycle.read)(0, c, columns.each_ref().map(|c| &**c), records);
+                    if next == Next::Stop {
+                        return;
+                    }
+                    (cycle.tail)(0, c, records);
+                    if next == Next::Finish {
+                        return;
+                    }
+                }
             });
             return;
         }
         let m = self.members();
+        let s = &*self.shared;
+        let timed = s.timed.load(Ordering::Relaxed);
         let lent = Lent {
-            start: columns.map(|c| c.as_mut_ptr()),
+            columns: columns.map(|c| c.as_mut_ptr()),
             len,
+            records: records.as_mut_ptr(),
+            records_len: records.len(),
         };
         let lent = &lent;
-        let first = |rank: usize| {
+        // Phases are numbered 3 c, 3 c + 1, 3 c + 2 (`own`, `read`, `tail`
+        // of round c); the job ends after the first one any member asked.
+        let end_after = AtomicUsize::new(usize::MAX);
+        let barrier_after = |p: usize| p % 3 < 2 || (cycle.own.is_none() && p / 3 + 1 < cycles);
+        let arrived = AtomicUsize::new(0);
+        // `s.run`, not `self.run`: the job reads the clocks in `s` (one job
+        // at a time still: this holds the team mutably).
+        s.run(m - 1, &|rank| {
             let b = block_of_rows(rank, m, len, unit);
             let rows = (b.start * unit).min(len)..(b.end * unit).min(len);
-            // SAFETY: the rows of different members are disjoint (their
-            // blocks are) and within the columns, which `lent` borrows
-            // mutably for this call; no whole view exists in this phase, and
-            // the slices cannot outlive the call of `own`.
-            own(
-                rank,
-                lent.start.map(|p| unsafe {
-                    std::slice::from_raw_parts_mut(p.add(rows.start), rows.len())
-                }),
-            );
-            true
-        };
-        let later: Vec<_> = after
-            .iter()
-            .map(|phase| {
-                move |rank: usize| {
-                    // SAFETY: every member is past the first phase (the
-                    // barrier of `run_phases`), so no mutable view exists;
-                    // the slices cannot outlive the call of `phase`.
-                    phase(
-                        rank,
-                        lent.start.map(|p| unsafe {
-                            std::slice::from_raw_parts(p.cast_const(), lent.len)
-                        }),
-                    )
+            let mut barriers = 0;
+            let mut failed = None;
+            for p in 0..3 * cycles {
+                let c = p / 3;
+                if p % 3 == 0 && cycle.own.is_none() {
+                    continue;
                 }
-            })
-            .collect();
-        let mut phases: Vec<&(dyn Fn(usize) -> bool + Sync)> = vec![&first];
-        phases.extend(later.iter().map(|p| p as &(dyn Fn(usize) -> bool + Sync)));
-        self.run_phases(&phases);
+                if failed.is_none() {
+                    let ran = catch_unwind(AssertUnwindSafe(|| match (p % 3, cycle.own) {
+                        (0, Some(own)) => {
+                            // SAFETY: members' rows are disjoint (their blocks
+                            // are) and within the columns, which `lent` borrows
+                            // mutably for this call. No member reads the
+                            // columns now: `read` of the last round is behind
+                            // a barrier, `read` of this one comes after the
+                            // next; the slices cannot outlive the call.
+                            own(
+                                rank,
+                                c,
+                                lent.columns.map(|p| unsafe {
+                                    std::slice::from_raw_parts_mut(p.add(rows.start), rows.len())
+                                }),
+                            );
+                            Next::Go
+                        }
+                        (1, _) => (cycle.read)(
+                            rank,
+                            c,
+                            // SAFETY: every member is past this round's
+                            // `own` and not yet at the next (a barrier on
+                            // each side), so nobody writes the columns; the
+                            // records of different members are disjoint, and
+                            // nobody reads them whole now (`tail` of the last
+                            // round is behind a barrier, this round's comes
+                            // after the next).
+                            lent.columns.map(|p| unsafe {
+                                std::slice::from_raw_parts(p.cast_const(), lent.len)
+                            }),
+                            unsafe {
+                                std::slice::from_raw_parts_mut(lent.records.add(b.start), b.len())
+                            },
+                        ),
+                        _ => {
+                            // SAFETY: every member is past this round's
+                            // `read` (a barrier) and not yet at the next
+                            // (behind the next barrier), so nobody writes the
+                            // records.
+                            (cycle.tail)(rank, c, unsafe {
+                                std::slice::from_raw_parts(
+                                    lent.records.cast_const(),
+                                    lent.records_len,
+                                )
+                            });
+                            Next::Go
+                        }
+                    }));
+                    let end = match ran {
+                        Ok(Next::Go) => None,
+                        Ok(Next::Finish) => Some(3 * c + 2),
+                        Ok(Next::Stop) => Some(p),
+                        Err(e) => {
+                            failed = Some(e);
+                            // The others learn of it at the next barrier.
+                            (p..).find(|&q| barrier_after(q))
+                        }
+                    };
+                    if let Some(e) = end {
+                        end_after.fetch_min(e, Ordering::AcqRel);
+                    }
+                }
+                if barrier_after(p) {
+                    barriers += 1;
+                    let at = timed.then(Instant::now);
+                    arrived.fetch_add(1, Ordering::AcqRel);
+                    wait_until(|| arrived.load(Ordering::Acquire) >= m * barriers);
+                    if let Some(t) = at {
+                        Clock::add(&s.clocks[rank].at_barriers, t);
+                    }
+                }
+                // Any end asked at or before phase p was asked before the
+                // last barrier (a later phase asks later ends only), so every
+                // member stops at the same phase.
+                if end_after.load(Ordering::Acquire) <= p {
+                    break;
+                }
+            }
+            if let Some(e) = failed {
+                resume_unwind(e);
+            }
+        });
     }
 
     /// `work(item)` for every item, each member taking one contiguous block
@@ -433,19 +465,51 @@ impl Team {
     }
 }
 
-/// A later phase of [`Team::run_lending`]: reads the lent columns whole.
-pub type Reader<'a, T, const K: usize> = dyn Fn(usize, [&[T]; K]) -> bool + Sync + 'a;
-
-/// The columns of [`Team::run_lending`], as pointers to their first rows.
-struct Lent<T, const K: usize> {
-    start: [*mut T; K],
-    len: usize,
+/// What a round's `read` tells the job of [`Team::run_cycles`] (every
+/// member's answer counts).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Next {
+    /// On to this round's `tail` and the next round.
+    Go,
+    /// This round's `tail`, then the job ends.
+    Finish,
+    /// The job ends now, without this round's `tail`.
+    Stop,
 }
 
-// SAFETY: members write only their own rows, and read whole columns only
-// after every member has stopped writing (see `Team::run_lending`); `T: Send`
-// for the writes from other threads, `T: Sync` for the shared reads.
-unsafe impl<T: Send + Sync, const K: usize> Sync for Lent<T, K> {}
+/// The `own` phase of [`Cycle`]: (rank, round, the member's rows).
+pub type Writer<'a, T, const K: usize> = dyn Fn(usize, usize, [&mut [T]; K]) + Sync + 'a;
+
+/// The `read` phase of [`Cycle`]: (rank, round, the columns whole, the
+/// member's records).
+pub type Reader<'a, T, U, const K: usize> =
+    dyn Fn(usize, usize, [&[T]; K], &mut [U]) -> Next + Sync + 'a;
+
+/// The phases of a round of [`Team::run_cycles`], each called with the
+/// member's rank and the round's number.
+pub struct Cycle<'a, T, U, const K: usize> {
+    /// Writes the member's own rows of the lent columns (`None`: rounds
+    /// start with `read`).
+    pub own: Option<&'a Writer<'a, T, K>>,
+    /// Reads the lent columns whole, writes the member's own records.
+    pub read: &'a Reader<'a, T, U, K>,
+    /// Reads the records whole.
+    pub tail: &'a (dyn Fn(usize, usize, &[U]) + Sync),
+}
+
+/// The columns and records of [`Team::run_cycles`], as pointers to their
+/// first rows.
+struct Lent<T, U, const K: usize> {
+    columns: [*mut T; K],
+    len: usize,
+    records: *mut U,
+    records_len: usize,
+}
+
+// SAFETY: members write only their own rows, and read whole columns or
+// records only while nobody writes them (see `Team::run_cycles`); `Send` for
+// the writes from other threads, `Sync` for the shared reads.
+unsafe impl<T: Send + Sync, U: Send + Sync, const K: usize> Sync for Lent<T, U, K> {}
 
 /// An item of [`Team::map`] before and after its work.
 enum Slot<I, R> {
@@ -602,85 +666,100 @@ mod tests {
         assert_eq!(count.load(Ordering::Relaxed), 200 * (3 + 1000 + 2000));
     }
 
+    /// A test round: `own` and `tail` do nothing, `read` asks `next`.
+    fn reading(
+        read: &(dyn Fn(usize, usize) -> Next + Sync),
+    ) -> impl Fn(usize, usize, [&[u8]; 1], &mut [u8]) -> Next + Sync + '_ {
+        move |rank, c, _, _| read(rank, c)
+    }
+
+    /// `run_cycles` over one empty column, with plain phases.
+    fn rounds(
+        team: &mut Team,
+        cycles: usize,
+        own: Option<&(dyn Fn(usize, usize) + Sync)>,
+        read: &(dyn Fn(usize, usize) -> Next + Sync),
+        tail: &(dyn Fn(usize, usize) + Sync),
+    ) {
+        let own_rows = own.map(|own| move |rank, c, _: [&mut [u8]; 1]| own(rank, c));
+        let read = reading(read);
+        let tail = |rank, c, _: &[u8]| tail(rank, c);
+        team.run_cycles(
+            ([&mut []], 1),
+            &mut [],
+            cycles,
+            Cycle {
+                own: own_rows.as_ref().map(|o| o as _),
+                read: &read,
+                tail: &tail,
+            },
+        );
+    }
+
     #[test]
-    fn the_second_half_sees_what_every_member_wrote_in_the_first() {
-        for members in [1, 2, 3] {
-            let mut team = Team::new(members);
-            for round in 0..20 {
-                let written: Vec<AtomicUsize> = (0..members).map(|_| AtomicUsize::new(0)).collect();
-                let seen = AtomicUsize::new(0);
-                team.run_in_two(
-                    &|rank| {
-                        if rank == members - 1 && round % 5 == 0 {
-                            // The last member late: a second half that did not
-                            // wait for it would miss its value.
-                            std::thread::sleep(Duration::from_millis(2));
-                        }
-                        written[rank].store(rank + 1, Ordering::Relaxed);
+    fn a_panic_in_a_round_ends_the_job_for_all_and_reaches_the_caller() {
+        // Where the helper fails: own, read or tail of round 1 of 3. The
+        // others go on to the next barrier and no further.
+        for (phase, runs) in [(0, [2, 1, 1]), (1, [2, 2, 1]), (2, [3, 2, 2])] {
+            let mut team = Team::new(2);
+            let ran: [AtomicUsize; 3] = Default::default();
+            let count = |k: usize, rank: usize, c: usize| {
+                assert!(!(rank == 1 && c == 1 && k == phase), "helper fails");
+                if rank == 0 {
+                    ran[k].fetch_add(1, Ordering::Relaxed);
+                }
+            };
+            let caught = catch_unwind(AssertUnwindSafe(|| {
+                rounds(
+                    &mut team,
+                    3,
+                    Some(&|rank, c| count(0, rank, c)),
+                    &|rank, c| {
+                        count(1, rank, c);
+                        Next::Go
                     },
-                    &|_| {
-                        let all: usize = written.iter().map(|w| w.load(Ordering::Relaxed)).sum();
-                        seen.fetch_add(all, Ordering::Relaxed);
-                    },
+                    &|rank, c| count(2, rank, c),
                 );
-                let all = members * (members + 1) / 2;
-                assert_eq!(
-                    seen.load(Ordering::Relaxed),
-                    members * all,
-                    "{members} {round}"
-                );
-            }
+            }));
+            assert!(caught.is_err(), "phase {phase}");
+            let ran = ran.map(|r| r.load(Ordering::Relaxed));
+            assert_eq!(ran, runs, "phase {phase}: the caller's own, read, tail");
+            // The team still works afterwards.
+            let out = team.map(vec![1, 2, 3], |k: i32| k + 1);
+            assert_eq!(out, vec![2, 3, 4]);
         }
     }
 
     #[test]
-    fn a_panic_in_the_first_half_skips_the_second_and_reaches_the_caller() {
-        let mut team = Team::new(2);
-        let second = AtomicUsize::new(0);
-        let then = |_: usize| {
-            second.fetch_add(1, Ordering::Relaxed);
-        };
-        let caught = catch_unwind(AssertUnwindSafe(|| {
-            team.run_in_two(&|rank| assert!(rank != 1, "helper fails"), &then);
-        }));
-        assert!(caught.is_err());
-        assert_eq!(second.load(Ordering::Relaxed), 0);
-        team.run_in_two(&|_| {}, &then);
-        assert_eq!(second.load(Ordering::Relaxed), 2);
-    }
-
-    #[test]
     fn a_timed_team_counts_each_members_work_and_its_waits() {
-        // Three phases: member `last` works 60 ms in the first, the caller
-        // 30 ms in the second, `last` 30 ms in the third. So the others wait
-        // 60 ms at the first barrier, all but the caller 30 ms at the second,
-        // and the caller 30 ms at the end for `last` (a helper, unless the
-        // caller is alone).
+        // One round: member `last` works 60 ms in `own`, the caller 30 ms in
+        // `read`, `last` 30 ms in `tail`. So the others wait 60 ms at the
+        // first barrier, all but the caller 30 ms at the second, and the
+        // caller 30 ms at the end for `last` (a helper, unless the caller is
+        // alone).
         let ms = |t: f64| t * 1e3;
         let sleep = |ms| std::thread::sleep(Duration::from_millis(ms));
         for members in [1, 2, 3] {
             let mut team = Team::new(members);
             let last = members - 1;
-            let first = |rank: usize| {
+            let own = |rank: usize, _| {
                 if rank == last {
                     sleep(60);
                 }
-                true
             };
-            let second = |rank: usize| {
+            let read = |rank: usize, _| {
                 if rank == 0 {
                     sleep(30);
                 }
-                true
+                Next::Go
             };
-            let third = |rank: usize| {
+            let tail = |rank: usize, _| {
                 if rank == last {
                     sleep(30);
                 }
-                true
             };
             team.set_timed(true);
-            team.run_phases(&[&first, &second, &third]);
+            rounds(&mut team, 1, Some(&own), &read, &tail);
             let times = team.member_times();
             assert_eq!(times.len(), members);
             for (rank, t) in times.iter().enumerate() {
@@ -701,7 +780,7 @@ mod tests {
             }
             // Untimed jobs add nothing.
             team.set_timed(false);
-            team.run_phases(&[&first]);
+            rounds(&mut team, 1, None, &|_, _| Next::Go, &|_, _| {});
             assert!(
                 team.member_times()
                     .iter()
@@ -711,70 +790,116 @@ mod tests {
     }
 
     #[test]
-    fn phases_wait_for_the_slowest_member_and_stop_together() {
+    fn rounds_wait_for_the_slowest_member_and_end_together() {
+        // Each member counts the phases it ran; member 0 is late in every
+        // phase of some tries, so that the others run ahead to the next
+        // barrier (or into the next round's `own`, which has none before it).
+        // The last member asks the end in `read` of round 2 of 4: `Finish`
+        // (the round's tail runs) or `Stop` (it does not), or never.
         for members in [1, 2, 3] {
             let mut team = Team::new(members);
-            for round in 0..30 {
-                // Each member counts the phases it ran; member 0 is late in
-                // every phase of some rounds, so that the others run ahead to
-                // the next barrier (and, in phase 1, end the job) before it
-                // has even left the last one.
-                let ran: Vec<AtomicUsize> = (0..members).map(|_| AtomicUsize::new(0)).collect();
-                let step = |k: usize| {
-                    let ran = &ran;
-                    move |rank: usize| {
-                        if rank == 0 && round % 3 == 0 {
-                            std::thread::sleep(Duration::from_micros(300));
-                        }
-                        // Every member has finished the phases before this one.
-                        assert!(ran.iter().all(|r| r.load(Ordering::Acquire) >= k));
-                        ran[rank].fetch_add(1, Ordering::AcqRel);
-                        // Phase 1 ends the job on the last member only.
-                        !(k == 1 && rank == members - 1 && round % 2 == 0)
+            for (try_, own) in (0..36).zip([true, false].into_iter().cycle()) {
+                let ran: Vec<[AtomicUsize; 3]> = (0..members).map(|_| Default::default()).collect();
+                // The fewest times any member has run phase `k`.
+                let fewest = |k: usize| {
+                    ran.iter()
+                        .map(|r| r[k].load(Ordering::Acquire))
+                        .min()
+                        .unwrap_or(0)
+                };
+                let late = |rank: usize| {
+                    if rank == 0 && try_ % 3 == 0 {
+                        std::thread::sleep(Duration::from_micros(300));
                     }
                 };
-                let (p0, p1, p2) = (step(0), step(1), step(2));
-                team.run_phases(&[&p0, &p1, &p2]);
-                let expect = if round % 2 == 0 { 2 } else { 3 };
+                let ask = [Next::Go, Next::Finish, Next::Stop][try_ % 3];
+                let own_phase = |rank: usize, c: usize| {
+                    late(rank);
+                    // Every member is done with the last round's `read`.
+                    assert!(fewest(1) >= c);
+                    ran[rank][0].fetch_add(1, Ordering::AcqRel);
+                };
+                let read = |rank: usize, c: usize| {
+                    late(rank);
+                    // ... with this round's `own`, and the last round's `tail`.
+                    assert!((!own || fewest(0) > c) && fewest(2) >= c);
+                    ran[rank][1].fetch_add(1, Ordering::AcqRel);
+                    if rank == members - 1 && c == 2 {
+                        ask
+                    } else {
+                        Next::Go
+                    }
+                };
+                let tail = |rank: usize, c: usize| {
+                    late(rank);
+                    // ... with this round's `read`.
+                    assert!(fewest(1) > c);
+                    ran[rank][2].fetch_add(1, Ordering::AcqRel);
+                };
+                let own_ref: &(dyn Fn(usize, usize) + Sync) = &own_phase;
+                rounds(&mut team, 4, own.then_some(own_ref), &read, &tail);
+                let expect = match ask {
+                    Next::Go => [4, 4, 4],
+                    Next::Finish => [3, 3, 3],
+                    Next::Stop => [3, 3, 2],
+                };
                 for r in &ran {
-                    assert_eq!(r.load(Ordering::Relaxed), expect, "{members} {round}");
+                    let got = [0, 1, 2].map(|k| r[k].load(Ordering::Relaxed));
+                    let want = [if own { expect[0] } else { 0 }, expect[1], expect[2]];
+                    assert_eq!(got, want, "{members} members, try {try_}, own {own}");
                 }
             }
         }
     }
 
     #[test]
-    fn lent_rows_written_by_each_member_are_read_whole_by_all() {
+    fn lent_rows_and_records_written_by_each_member_are_read_whole_by_all() {
         for members in [1, 2, 3] {
             let mut team = Team::new(members);
             for n in [0, 5, 64, 1000] {
                 let (mut a, mut b) = (vec![0usize; n], vec![0usize; n]);
-                let sums: Vec<AtomicUsize> = (0..members).map(|_| AtomicUsize::new(0)).collect();
+                let mut sums = vec![0usize; n.div_ceil(16)];
                 let block = |rank: usize| block_of_rows(rank, members, n, 16);
-                team.run_lending(
-                    [&mut a, &mut b],
-                    16,
-                    &|rank, [a, b]| {
-                        let first = block(rank).start * 16;
-                        assert_eq!(a.len(), (block(rank).end * 16).min(n).saturating_sub(first));
-                        for (k, (a, b)) in a.iter_mut().zip(b).enumerate() {
-                            (*a, *b) = (first + k, rank);
-                        }
+                let own = |rank: usize, c: usize, [a, b]: [&mut [usize]; 2]| {
+                    let first = block(rank).start * 16;
+                    assert_eq!(a.len(), (block(rank).end * 16).min(n).saturating_sub(first));
+                    for (k, (a, b)) in a.iter_mut().zip(b).enumerate() {
+                        (*a, *b) = (first + k + c, rank);
+                    }
+                };
+                let read = |rank: usize, c: usize, [a, b]: [&[usize]; 2], mine: &mut [usize]| {
+                    assert!(a.iter().enumerate().all(|(k, &x)| x == k + c));
+                    assert!(
+                        b.iter()
+                            .enumerate()
+                            .all(|(k, &r)| block(r).contains(&(k / 16)))
+                    );
+                    assert_eq!(mine.len(), block(rank).len());
+                    for (s, chunk) in mine
+                        .iter_mut()
+                        .zip(a[(block(rank).start * 16).min(n)..].chunks(16))
+                    {
+                        *s = chunk.iter().sum();
+                    }
+                    Next::Go
+                };
+                let tail = |_, c: usize, sums: &[usize]| {
+                    assert_eq!(
+                        sums.iter().sum::<usize>(),
+                        n * n.saturating_sub(1) / 2 + n * c
+                    );
+                };
+                team.run_cycles(
+                    ([&mut a, &mut b], 16),
+                    &mut sums,
+                    3,
+                    Cycle {
+                        own: Some(&own),
+                        read: &read,
+                        tail: &tail,
                     },
-                    &[&|rank, [a, b]| {
-                        assert!(a.iter().enumerate().all(|(k, &x)| x == k));
-                        assert!(
-                            b.iter()
-                                .enumerate()
-                                .all(|(k, &r)| block(r).contains(&(k / 16)))
-                        );
-                        sums[rank].store(a.iter().sum(), Ordering::Relaxed);
-                        true
-                    }],
                 );
-                for s in &sums {
-                    assert_eq!(s.load(Ordering::Relaxed), n * n.saturating_sub(1) / 2);
-                }
+                assert!(a.iter().enumerate().all(|(k, &x)| x == k + 2));
             }
         }
     }
