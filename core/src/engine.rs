@@ -409,11 +409,16 @@ impl<L: ContactLaw> Engine<L> {
         };
         clock.lap(&mut kicks);
         self.kick_pending = false;
+        let dissipated = self.world.dissipated;
         self.fused_steps(1, kick, tally, &|_, _| false);
         let mut clock = Stopwatch(self.profile.map(|_| std::time::Instant::now()));
         if let Some(t) = &self.thermostat {
             integrate::kick(&mut self.world.particles, half, &mut self.team);
+            // The thermostat's share of the step before the pairs', as
+            // always (the same sum in the same order).
+            self.world.dissipated = dissipated;
             t.apply(&mut self.world);
+            self.world.dissipated += self.last.dissipated;
         } else if sync {
             integrate::kick(&mut self.world.particles, half, &mut self.team);
         } else {
@@ -738,30 +743,30 @@ mod tests {
 
     #[test]
     fn a_stretch_of_fused_steps_gives_the_bits_of_steps_taken_one_by_one() {
-        // 300 steps in one call on a team of three, against one call per
-        // step on the caller alone; the inner list goes stale many times on
-        // the way (each ending a job and rebuilt in between).
-        let mut fused = dense_sheared_large(3);
-        let mut single = dense_sheared_large(1);
-        let guard = StepGuard::default();
-        let builds = fused.list.inner_builds;
-        assert_eq!(fused.steps_unobserved(300, &guard), 300);
-        for _ in 0..300 {
-            assert_eq!(single.steps_unobserved(1, &guard), 1);
+        // Many steps in one call on a team, against one call per step on the
+        // caller alone; the inner list goes stale many times on the way (each
+        // ending a job and rebuilt in between). Thirteen members for five
+        // chunks leave the last ones none.
+        for (members, steps) in [(3, 300), (13, 30)] {
+            let mut fused = dense_sheared_large(members);
+            let mut single = dense_sheared_large(1);
+            let guard = StepGuard::default();
+            let builds = fused.list.inner_builds;
+            assert_eq!(fused.steps_unobserved(steps, &guard), steps);
+            for _ in 0..steps {
+                assert_eq!(single.steps_unobserved(1, &guard), 1);
+            }
+            assert!(fused.list.inner_builds > builds + steps / 30, "{members}");
+            assert_eq!(fused.world.step, single.world.step);
+            assert_eq!(fused.list.inner_builds, single.list.inner_builds);
+            let differ = format!("{members} members: the runs differ");
+            assert!(state_bits(&fused) == state_bits(&single), "{differ}");
+            // And a full step after each, synchronising the velocities.
+            fused.step(true);
+            single.step(true);
+            assert!(state_bits(&fused) == state_bits(&single), "{differ}");
+            assert_eq!(fused.pairs(), single.pairs());
         }
-        assert!(
-            fused.list.inner_builds > builds + 10,
-            "{}",
-            fused.list.inner_builds
-        );
-        assert_eq!(fused.world.step, single.world.step);
-        assert_eq!(fused.list.inner_builds, single.list.inner_builds);
-        assert!(state_bits(&fused) == state_bits(&single), "the runs differ");
-        // And a full step after each, synchronising the velocities.
-        fused.step(true);
-        single.step(true);
-        assert!(state_bits(&fused) == state_bits(&single), "the runs differ");
-        assert_eq!(fused.pairs(), single.pairs());
     }
 
     #[test]

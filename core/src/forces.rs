@@ -247,7 +247,9 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
     ) {
         let start = &self.inputs.list.start;
         let chunks = self.chunks(rank);
-        let (first_row, first_pair) = (chunks.start * CHUNK, start[chunks.start * CHUNK]);
+        // A member with no chunk (more members than chunks) starts at the end.
+        let first_row = (chunks.start * CHUNK).min(self.n);
+        let first_pair = start[first_row];
         let mut own = self.own(rank);
         let Own { force, history } = &mut *own;
         for (c, out) in chunks.zip(mine) {

@@ -139,7 +139,7 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
             clock.clone()
         };
         let kick = if c == 0 { plan.first_kick } else { dt };
-        let first = pass.chunks(rank).start * CHUNK;
+        let first = (pass.chunks(rank).start * CHUNK).min(n);
         let f = &pass.own(rank).force;
         let m = &mass[first..first + r.len()];
         let fresh = plan.fresh && c == 0;
@@ -157,6 +157,9 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
             s.moved = most;
             s.end = (clock.cell.clone(), clock.age);
         }
+        // Every member decides alike (the same movements, folded in rank
+        // order, and the same age): a member going on alone would run the
+        // pair loop over a stale list.
         if (plan.stale)(most, clock.age) {
             if rank == 0 {
                 lock(&stepped).stale = true;

@@ -5,7 +5,7 @@
 //!
 //! The kick runs over fixed chunks of [`CHUNK`] particles, spread over a
 //! [`Team`] when it has helpers; the kick-drift runs on each member's rows
-//! inside the step's one job ([`fused`](crate::fused)). The per-particle
+//! inside the steps' team job ([`fused`](crate::fused)). The per-particle
 //! arithmetic does not depend on the chunking, so neither do the results.
 
 use crate::cell::LeesEdwardsCell;
@@ -120,7 +120,7 @@ fn within(x: f64, l: f64) -> bool {
 /// `dr_x - shear_rate (y + dy/2) dt`.
 ///
 /// Not inlined: compiled on its own, the loop keeps its values in registers
-/// (inlined into the step's job it spilled them to the stack, and a
+/// (inlined into the team job's closure it spilled them to the stack, and a
 /// kick-drift at N = 8000 took 40 us instead of 30).
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]

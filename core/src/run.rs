@@ -53,8 +53,9 @@ pub const RUNAWAY_WINDOW_STRAIN: f64 = 5.0;
 /// Consecutive windows of runaway heating that stop a run.
 pub const RUNAWAY_WINDOWS: u32 = 3;
 
-/// The guards of every step: a jump past the inner skin (or a NaN one) and
-/// an overlap past the limit, in one place for the run loop and for an
+/// The guards of every step: a jump past the inner skin and an overlap past
+/// the limit (non-finite values are left to the scans every [`GUARD_EVERY`]
+/// steps), in one place for the run loop and for an
 /// engine that takes many steps in one go
 /// ([`Simulation::steps_unobserved`]).
 #[derive(Clone, Copy, Debug, Default)]
@@ -396,7 +397,7 @@ struct StepPlan {
     observed: bool,
     /// Something reads the velocities after it.
     looked_at: bool,
-    /// It ends a window of the steady-state guard.
+    /// It ends a window of the steady-state guard (and so is tallied).
     window_end: bool,
     /// A scan for non-finite values, a checkpoint or a progress report
     /// follows it.
@@ -447,7 +448,7 @@ impl StepPlan {
 
     /// Nothing around the step but the guards of every step.
     fn plain(&self) -> bool {
-        !(self.looked_at || self.window_end || self.after)
+        !(self.looked_at || self.after)
     }
 }
 

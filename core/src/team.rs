@@ -416,9 +416,10 @@ impl Team {
                         Clock::add(&s.clocks[rank].at_barriers, t);
                     }
                 }
-                // Any end asked at or before phase p was asked before the
-                // last barrier (a later phase asks later ends only), so every
-                // member stops at the same phase.
+                // An end at or before phase p is asked in a phase at or
+                // before p, and, if that phase has no barrier after it, is a
+                // later one than p: so all such ends were asked before the
+                // last barrier, and every member stops at the same phase.
                 if end_after.load(Ordering::Acquire) <= p {
                     break;
                 }
@@ -808,7 +809,8 @@ mod tests {
                         .unwrap_or(0)
                 };
                 let late = |rank: usize| {
-                    if rank == 0 && try_ % 3 == 0 {
+                    // Every pairing of lateness, `own` and the end asked.
+                    if rank == 0 && (try_ / 6) % 2 == 0 {
                         std::thread::sleep(Duration::from_micros(300));
                     }
                 };
