@@ -199,8 +199,7 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         let (mut force, mut history) = (columns.force, history);
         let own = (0..members)
             .map(|rank| {
-                let rows = block_of_rows(rank, members, n, CHUNK);
-                let rows = (rows.start * CHUNK).min(n)..(rows.end * CHUNK).min(n);
+                let rows = rows_of(block_of_rows(rank, members, n, CHUNK), n);
                 let pairs = (list.start[rows.end] - list.start[rows.start]) as usize;
                 let (f, f_rest) = std::mem::take(&mut force).split_at_mut(rows.len());
                 let (h, h_rest) = std::mem::take(&mut history).split_at_mut(pairs);
@@ -230,35 +229,38 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         block_of_rows(rank, self.members, self.n, CHUNK)
     }
 
+    /// The particles of member `rank`'s chunks.
+    pub fn rows_of(&self, rank: usize) -> Range<usize> {
+        rows_of(self.chunks(rank), self.n)
+    }
+
     /// Member `rank`'s forces as they stand (before a pass: the last
     /// pass's), for a kick on that member.
     pub fn own(&self, rank: usize) -> std::sync::MutexGuard<'_, Own<'a, L::History>> {
         lock(&self.own[rank])
     }
 
-    /// The pair loop over member `rank`'s rows in `cell`, into the records
-    /// of its chunks (`mine`).
+    /// The pair loop over member `rank`'s rows in `cell`, at these positions
+    /// and velocities, into the records of its chunks (`mine`).
     pub fn rows(
         &self,
         rank: usize,
         cell: &LeesEdwardsCell,
-        moved: (&[DVec3], &[DVec3]),
+        at: (&[DVec3], &[DVec3]),
         mine: &mut [ChunkOut],
     ) {
         let start = &self.inputs.list.start;
-        let chunks = self.chunks(rank);
-        // A member with no chunk (more members than chunks) starts at the end.
-        let first_row = (chunks.start * CHUNK).min(self.n);
+        let first_row = self.rows_of(rank).start;
         let first_pair = start[first_row];
         let mut own = self.own(rank);
         let Own { force, history } = &mut *own;
-        for (c, out) in chunks.zip(mine) {
-            let rows = c * CHUNK..((c + 1) * CHUNK).min(self.n);
+        for (c, out) in self.chunks(rank).zip(mine) {
+            let rows = rows_of(c..c + 1, self.n);
             let pairs = start[rows.start] - first_pair..start[rows.end] - first_pair;
             let f = &mut force[rows.start - first_row..rows.end - first_row];
             let h = &mut history[pairs.start as usize..pairs.end as usize];
             out.totals =
-                chunk::<L, TALLY>(&self.inputs, cell, moved, rows.start, f, h, &mut out.spill);
+                chunk::<L, TALLY>(&self.inputs, cell, at, rows.start, f, h, &mut out.spill);
             out.targets = targets(&out.spill);
         }
     }
@@ -273,8 +275,7 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         if all.iter().all(|d| d.spill.is_empty()) {
             return;
         }
-        let own = self.chunks(rank);
-        let particles = own.start * CHUNK..(own.end * CHUNK).min(self.n);
+        let particles = self.rows_of(rank);
         let mut mine = self.own(rank);
         let spills = all
             .iter()
@@ -283,6 +284,12 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         let first = particles.start;
         add_spills(spills, particles.clone(), |j, f| mine.force[j - first] -= f);
     }
+}
+
+/// The particles of `chunks` (of [`CHUNK`] rows), of `n` in all: none, at
+/// the end, for a member with no chunk (more members than chunks).
+fn rows_of(chunks: Range<usize>, n: usize) -> Range<usize> {
+    (chunks.start * CHUNK).min(n)..(chunks.end * CHUNK).min(n)
 }
 
 /// The sums of a pass, chunk by chunk in chunk order.

@@ -139,7 +139,7 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
             clock.clone()
         };
         let kick = if c == 0 { plan.first_kick } else { dt };
-        let first = (pass.chunks(rank).start * CHUNK).min(n);
+        let first = pass.rows_of(rank).start;
         let f = &pass.own(rank).force;
         let m = &mass[first..first + r.len()];
         let fresh = plan.fresh && c == 0;
