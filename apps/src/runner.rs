@@ -128,13 +128,8 @@ pub fn execute_prepared(mut prepared: Prepared, resume: Resume, hooks: Hooks<'_>
 pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
     let mut rep = report(p);
     let nu = p.scene.system.solids_fraction;
-    rep.quantities.insert(
-        "solids_fraction".into(),
-        Estimate {
-            mean: nu,
-            stderr: 0.0,
-        },
-    );
+    rep.quantities
+        .insert("solids_fraction".into(), Estimate::exact(nu));
     let sim = p.sim.as_ref();
     let mut config = serde_json::to_value(&p.scene).unwrap_or(Value::Null);
     config["resolved"] = json!({

@@ -12,6 +12,27 @@ pub fn with_error(mean: f64, stderr: f64) -> String {
     format!("{mean:.digits$} ± {stderr:.digits$}")
 }
 
+/// An estimate from a summary (`{"mean", "stderr", "plateau"}`) with its
+/// error, marked [`NO_PLATEAU`] when that is a lower bound (and then
+/// `marked` set).
+fn estimate(e: &Value, marked: &mut bool) -> String {
+    let text = with_error(
+        e["mean"].as_f64().unwrap_or(f64::NAN),
+        e["stderr"].as_f64().unwrap_or(0.0),
+    );
+    if e["plateau"].as_bool() == Some(false) {
+        *marked = true;
+        format!("{text}{NO_PLATEAU}")
+    } else {
+        text
+    }
+}
+
+/// The mark of an error without a plateau, and its footnote.
+const NO_PLATEAU: &str = "†";
+const NO_PLATEAU_NOTE: &str = "† no plateau in the error's blocking analysis: the error is a \
+     lower bound (the series stays correlated over times not short against the run; run longer)";
+
 /// Rows of (label, quantity name, theory key in the `theory` object).
 const ROWS: &[(&str, &str, &str)] = &[
     ("p_xx*", "p_xx_reduced", "pressure_reduced"),
@@ -41,6 +62,7 @@ const ROWS: &[(&str, &str, &str)] = &[
 /// Format the table for a summary (as written to `summary.json`).
 pub fn render(summary: &Value) -> String {
     let mut out = String::new();
+    let mut marked = false;
     let q = &summary["quantities"];
     let theory = &summary["theory"];
     let has_theory = theory.is_object();
@@ -57,11 +79,7 @@ pub fn render(summary: &Value) -> String {
     );
     for (label, name, key) in ROWS {
         let Some(e) = q.get(*name) else { continue };
-        let (m, s) = (
-            e["mean"].as_f64().unwrap_or(f64::NAN),
-            e["stderr"].as_f64().unwrap_or(0.0),
-        );
-        let mut line = format!("{label:<28} {:>26}", with_error(m, s));
+        let mut line = format!("{label:<28} {:>26}", estimate(e, &mut marked));
         if let Some(t) = theory.get(*key).and_then(Value::as_f64) {
             let t = if *name == "p_xy_reduced" { -t } else { t };
             let _ = write!(line, "   {t:>10.4}");
@@ -81,12 +99,7 @@ pub fn render(summary: &Value) -> String {
             "fraction", "sim. time", "wall s", "p_yy*", "p_xy*"
         );
         for r in rows {
-            let cell = |k: &str| {
-                with_error(
-                    r[k]["mean"].as_f64().unwrap_or(f64::NAN),
-                    r[k]["stderr"].as_f64().unwrap_or(0.0),
-                )
-            };
+            let mut cell = |k: &str| estimate(&r[k], &mut marked);
             let _ = writeln!(
                 out,
                 "{:>9.3} {:>11.2} {:>9.2}  {:>24} {:>24}",
@@ -98,5 +111,35 @@ pub fn render(summary: &Value) -> String {
             );
         }
     }
+    if marked {
+        let _ = writeln!(out, "\n{NO_PLATEAU_NOTE}");
+    }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn an_error_without_a_plateau_is_marked_and_explained() {
+        let summary = |plateau: bool| {
+            json!({"quantities": {
+                "p_yy_reduced": {"mean": 0.587, "stderr": 0.0012, "plateau": true},
+                "temperature_reduced": {"mean": 0.5189, "stderr": 0.0007, "plateau": plateau},
+            }})
+        };
+        let marked = render(&summary(false));
+        let line = marked.lines().find(|l| l.starts_with("T*")).unwrap();
+        assert!(line.ends_with("0.51890 ± 0.00070†"), "{line}");
+        assert!(
+            !marked
+                .lines()
+                .any(|l| l.starts_with("p_yy*") && l.contains('†'))
+        );
+        assert!(marked.contains(NO_PLATEAU_NOTE));
+        let clean = render(&summary(true));
+        assert!(!clean.contains('†'), "{clean}");
+    }
 }

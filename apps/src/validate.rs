@@ -429,7 +429,11 @@ fn number(summary: &Value, key: &str) -> Result<f64> {
 fn quantity(summary: &Value, name: &str) -> Result<Estimate> {
     let q = &summary["quantities"][name];
     match (q["mean"].as_f64(), q["stderr"].as_f64()) {
-        (Some(mean), Some(stderr)) => Ok(Estimate { mean, stderr }),
+        (Some(mean), Some(stderr)) => Ok(Estimate {
+            mean,
+            stderr,
+            plateau: q["plateau"].as_bool().unwrap_or(true),
+        }),
         _ => anyhow::bail!("the run's summary has no quantity `{name}`"),
     }
 }

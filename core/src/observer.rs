@@ -40,6 +40,27 @@ pub struct Estimate {
     pub mean: f64,
     /// Standard error of the mean.
     pub stderr: f64,
+    /// Whether the error's estimate levelled off (the blocking analysis of
+    /// `shearcell_diagnostics::blocking` found a plateau). When not, the
+    /// series stays correlated over times not short against the run, and the
+    /// error is a lower bound: run longer.
+    #[serde(default = "levelled")]
+    pub plateau: bool,
+}
+
+fn levelled() -> bool {
+    true
+}
+
+impl Estimate {
+    /// A value known exactly (no error).
+    pub fn exact(mean: f64) -> Self {
+        Self {
+            mean,
+            stderr: 0.0,
+            plateau: true,
+        }
+    }
 }
 
 /// Nine components with their standard errors, row-major (`[row][column]`).

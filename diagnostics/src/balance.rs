@@ -73,7 +73,7 @@ impl Observer for EnergyBalance {
         let b = &self.books;
         let Some((e0, d0)) = b.first else { return };
         let (e1, d1) = b.last;
-        let exact = |mean: f64| Estimate { mean, stderr: 0.0 };
+        let exact = Estimate::exact;
         r.quantities.insert("shear_work".into(), exact(b.work));
         r.quantities
             .insert("energy_dissipated".into(), exact(d1 - d0));

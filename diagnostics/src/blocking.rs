@@ -7,11 +7,37 @@
 //! longer than the correlation time, then stays flat. We report the largest
 //! estimate over levels that still have at least [`MIN_BLOCKS`] blocks: a
 //! slightly conservative reading of the plateau.
+//!
+//! When a series is correlated over times not short against the run, there
+//! is no plateau among those levels: the error is still growing at the
+//! coarsest one, and what we report is a lower bound. [`Blocked::plateau`]
+//! says which: it is false when the coarsest level's error exceeds that of
+//! two levels finer (blocks a quarter as long) by more than [`RISE`] times
+//! the coarsest estimate's own relative uncertainty, `1 / sqrt(2 (n - 1))`
+//! for `n` blocks. A flat curve passes; one still rising by the factor of
+//! about 2 of a correlation time longer than the blocks does not. (Seen in
+//! the benchmark scene at N = 8000 over a strain of 40: the temperature's
+//! error read 0.0005-0.0009 while five runs from different seeds scattered
+//! by 0.0022.)
 
 use shearcell_core::observer::Estimate;
 
 /// Fewest blocks a blocking level may have to count.
 pub const MIN_BLOCKS: usize = 32;
+
+/// How many of its own standard deviations the coarsest level's error may
+/// exceed the error of two levels finer by and still count as a plateau.
+pub const RISE: f64 = 3.0;
+
+/// A blocking analysis of one series.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Blocked {
+    /// Standard error of the mean.
+    pub stderr: f64,
+    /// Whether the errors of the coarsest levels levelled off (see the
+    /// module's notes). Series too short for three levels have none.
+    pub plateau: bool,
+}
 
 /// Mean of a series (0 for an empty one).
 pub fn mean(x: &[f64]) -> f64 {
@@ -22,21 +48,40 @@ pub fn mean(x: &[f64]) -> f64 {
     }
 }
 
-/// Standard error of the mean of a correlated series.
+/// Standard error of the mean of a correlated series (see [`blocked`]).
+pub fn standard_error(x: &[f64]) -> f64 {
+    blocked(x).stderr
+}
+
+/// The blocking analysis of a correlated series: its error, and whether that
+/// levelled off.
 ///
 /// Series too short to block ([`MIN_BLOCKS`] samples or fewer) get the naive
 /// error; a series of fewer than two samples gets infinity.
-pub fn standard_error(x: &[f64]) -> f64 {
+pub fn blocked(x: &[f64]) -> Blocked {
     if x.len() < 2 {
-        return f64::INFINITY;
+        return Blocked {
+            stderr: f64::INFINITY,
+            plateau: false,
+        };
     }
     let mut level: Vec<f64> = x.to_vec();
-    let mut best = naive_error(&level);
+    // Each level's error and number of blocks, finest first.
+    let mut errors = vec![(naive_error(&level), level.len())];
     while level.len() / 2 >= MIN_BLOCKS {
         level = level.chunks_exact(2).map(|p| 0.5 * (p[0] + p[1])).collect();
-        best = best.max(naive_error(&level));
+        errors.push((naive_error(&level), level.len()));
     }
-    best
+    let stderr = errors.iter().map(|e| e.0).fold(0.0, f64::max);
+    let plateau = match errors[..] {
+        _ if stderr == 0.0 => true,
+        [.., (finer, _), _, (coarsest, blocks)] => {
+            let spread = 1.0 / (2.0 * (blocks as f64 - 1.0)).sqrt();
+            coarsest <= finer * (1.0 + RISE * spread)
+        }
+        _ => false,
+    };
+    Blocked { stderr, plateau }
 }
 
 fn naive_error(x: &[f64]) -> f64 {
@@ -48,9 +93,11 @@ fn naive_error(x: &[f64]) -> f64 {
 
 /// Mean and standard error of one series.
 pub fn estimate(x: &[f64]) -> Estimate {
+    let Blocked { stderr, plateau } = blocked(x);
     Estimate {
         mean: mean(x),
-        stderr: standard_error(x),
+        stderr,
+        plateau,
     }
 }
 
@@ -81,9 +128,11 @@ pub fn derived(columns: &[&[f64]], f: impl Fn(&[f64]) -> f64) -> Estimate {
                 .sum()
         })
         .collect();
+    let Blocked { stderr, plateau } = blocked(&linear);
     Estimate {
         mean: value,
-        stderr: standard_error(&linear),
+        stderr,
+        plateau,
     }
 }
 
@@ -115,7 +164,7 @@ mod tests {
     #[test]
     fn blocking_recovers_the_error_of_a_correlated_series() {
         let (a, n) = (0.9, 1 << 16);
-        let exact = ((1.0 / (1.0 - a * a)) / n as f64 * (1.0 + a) / (1.0 - a)).sqrt();
+        let exact = ar1_error(a, n);
         let x = ar1(a, n, 0x2545F4914F6CDD1D);
         let got = standard_error(&x);
         let naive = naive_error(&x);
@@ -127,6 +176,51 @@ mod tests {
             (got / exact - 1.0).abs() < 0.3,
             "blocked {got} vs exact {exact}"
         );
+        assert!(
+            blocked(&x).plateau,
+            "a correlation time of 19 samples, blocks of 2048"
+        );
+    }
+
+    /// The exact error of the mean of an AR(1) series of `n` samples.
+    fn ar1_error(a: f64, n: usize) -> f64 {
+        ((1.0 / (1.0 - a * a)) / n as f64 * (1.0 + a) / (1.0 - a)).sqrt()
+    }
+
+    #[test]
+    fn a_series_correlated_beyond_the_longest_blocks_has_no_plateau() {
+        // Correlation time about 400 samples; the coarsest level has 62
+        // blocks of 64: the error read there is far below the true one, and
+        // the analysis says so.
+        let (a, n) = (0.995, 4000);
+        for seed in 1..=20 {
+            let x = ar1(a, n, seed);
+            let b = blocked(&x);
+            assert!(!b.plateau, "seed {seed}: {b:?}");
+            assert!(b.stderr < 0.6 * ar1_error(a, n), "seed {seed}: {b:?}");
+            assert!(!estimate(&x).plateau);
+        }
+    }
+
+    #[test]
+    fn series_correlated_over_less_than_the_blocks_have_a_plateau() {
+        // Uncorrelated and correlated over about 2 samples, in 4000 samples
+        // (blocks of up to 64), and over about 100 in 65536 (up to 2048).
+        for (a, n) in [(0.0, 4000), (0.5, 4000), (0.99, 1 << 16)] {
+            for seed in 1..=20 {
+                let b = blocked(&ar1(a, n, seed));
+                assert!(b.plateau, "a {a}, seed {seed}: {b:?}");
+            }
+        }
+        let constant = vec![2.5; 1000];
+        assert_eq!(
+            blocked(&constant),
+            Blocked {
+                stderr: 0.0,
+                plateau: true
+            }
+        );
+        assert!(!blocked(&[1.0, 2.0, 3.0]).plateau, "too short to tell");
     }
 
     #[test]

@@ -192,7 +192,7 @@ impl StressObserver {
                 });
                 for name in ["p_yy_reduced", "p_xy_reduced", "pressure"] {
                     if let Some(e) = pick(name) {
-                        row[name] = serde_json::json!({"mean": e.mean, "stderr": e.stderr});
+                        row[name] = serde_json::to_value(e).unwrap_or_default();
                     }
                 }
                 Some(row)
