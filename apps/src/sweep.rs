@@ -36,8 +36,10 @@
 //! whose summary is complete and was made from the same scene, so an
 //! interrupted sweep resumes where it stopped, and editing the file re-runs only
 //! the points it changes. At the end `results.csv` gets one row per finished
-//! point: `id`, the axis labels, `<quantity>_mean` and `<quantity>_stderr` for
-//! every quantity of summary.json, `<tensor>_<ij>_mean` and `_stderr` for every
+//! point: `id`, the axis labels, `<quantity>_mean`, `<quantity>_stderr` and
+//! `<quantity>_plateau` (whether the error levelled off, see
+//! `shearcell_diagnostics::blocking`) for every quantity of summary.json,
+//! `<tensor>_<ij>_mean` and `_stderr` for every
 //! component of its tensors (`stress_kinetic_yy_mean`, ...), the other numbers
 //! at the top of summary.json (`wall_seconds`, `largest_overlap_over_diameter`,
 //! ...), and the point's scene flattened to `config.<dotted key>` columns
@@ -351,6 +353,7 @@ impl Sweep {
         for q in &quantities {
             header.push(format!("{q}_mean"));
             header.push(format!("{q}_stderr"));
+            header.push(format!("{q}_plateau"));
         }
         for t in &tensors {
             for c in COMPONENTS {
@@ -373,6 +376,11 @@ impl Sweep {
                 let e = &s["quantities"][q];
                 line.push(number(&e["mean"]));
                 line.push(number(&e["stderr"]));
+                line.push(
+                    e["plateau"]
+                        .as_bool()
+                        .map_or(String::new(), |b| b.to_string()),
+                );
             }
             for t in &tensors {
                 for k in 0..9 {

@@ -12,26 +12,35 @@ pub fn with_error(mean: f64, stderr: f64) -> String {
     format!("{mean:.digits$} ± {stderr:.digits$}")
 }
 
-/// An estimate from a summary (`{"mean", "stderr", "plateau"}`) with its
-/// error, marked [`NO_PLATEAU`] when that is a lower bound (and then
-/// `marked` set).
-fn estimate(e: &Value, marked: &mut bool) -> String {
-    let text = with_error(
-        e["mean"].as_f64().unwrap_or(f64::NAN),
-        e["stderr"].as_f64().unwrap_or(0.0),
-    );
-    if e["plateau"].as_bool() == Some(false) {
-        *marked = true;
-        format!("{text}{NO_PLATEAU}")
-    } else {
+/// [`with_error`], marked [`NO_PLATEAU`] when the error did not level off
+/// (and is a lower bound).
+pub fn with_error_marked(mean: f64, stderr: f64, plateau: bool) -> String {
+    let text = with_error(mean, stderr);
+    if plateau {
         text
+    } else {
+        format!("{text}{NO_PLATEAU}")
     }
 }
 
+/// An estimate from a summary (`{"mean", "stderr", "plateau"}`) with its
+/// error, marked (and then `marked` set) when that is a lower bound.
+fn estimate(e: &Value, marked: &mut bool) -> String {
+    let plateau = e["plateau"].as_bool().unwrap_or(true);
+    *marked |= !plateau;
+    with_error_marked(
+        e["mean"].as_f64().unwrap_or(f64::NAN),
+        e["stderr"].as_f64().unwrap_or(0.0),
+        plateau,
+    )
+}
+
 /// The mark of an error without a plateau, and its footnote.
-const NO_PLATEAU: &str = "†";
-const NO_PLATEAU_NOTE: &str = "† no plateau in the error's blocking analysis: the error is a \
-     lower bound (the series stays correlated over times not short against the run; run longer)";
+pub const NO_PLATEAU: &str = "†";
+/// What [`NO_PLATEAU`] means.
+pub const NO_PLATEAU_NOTE: &str = "† no plateau in the error's blocking analysis: the error is a \
+     lower bound (the series stays correlated over times not short against the run, or has \
+     fewer than 128 samples; run longer)";
 
 /// Rows of (label, quantity name, theory key in the `theory` object).
 const ROWS: &[(&str, &str, &str)] = &[

@@ -56,7 +56,7 @@
 use crate::output::write_atomic;
 use crate::plot::{Figure, Series, save};
 use crate::runner::{self, ProgressSink};
-use crate::table::with_error;
+use crate::table::{NO_PLATEAU_NOTE, with_error, with_error_marked};
 use anyhow::{Context, Result, ensure};
 use serde::Serialize;
 use serde_json::Value;
@@ -267,6 +267,9 @@ pub struct Component {
     pub ours: f64,
     /// Our standard error.
     pub stderr: f64,
+    /// Whether our error levelled off (else it is a lower bound and the
+    /// deviation an upper one).
+    pub plateau: bool,
     /// Hoover's value.
     pub hoover: f64,
     /// Walton & Braun's value.
@@ -292,6 +295,7 @@ impl Component {
             name: r.name.to_string(),
             ours,
             stderr,
+            plateau: t["plateau"][r.row][r.col].as_bool().unwrap_or(true),
             hoover: r.hoover,
             walton_braun: r.walton_braun,
             deviation_sigmas: (ours - r.hoover) / stderr.hypot(r.hoover_sigma),
@@ -311,6 +315,8 @@ pub struct Energy {
     pub ours: f64,
     /// Our standard error.
     pub stderr: f64,
+    /// Whether our error levelled off.
+    pub plateau: bool,
     /// Hoover's value.
     pub hoover: f64,
     /// Walton & Braun's value.
@@ -353,6 +359,7 @@ impl Validation {
             total_energy_per_particle: Energy {
                 ours: e.mean,
                 stderr: e.stderr,
+                plateau: e.plateau,
                 hoover: HOOVER_ENERGY,
                 walton_braun: WALTON_BRAUN_ENERGY,
                 deviation_sigmas: (e.mean - HOOVER_ENERGY) / e.stderr.hypot(hoover_energy_sigma()),
@@ -387,7 +394,7 @@ impl Validation {
                 out,
                 "{:<26} {:>20} {:>9.3} {:>9.3} {:>+12.2}  {}",
                 c.name,
-                with_error(c.ours, c.stderr),
+                with_error_marked(c.ours, c.stderr, c.plateau),
                 c.walton_braun,
                 c.hoover,
                 c.deviation_sigmas,
@@ -399,7 +406,7 @@ impl Validation {
             out,
             "{:<26} {:>20} {:>9.3} {:>9.3} {:>+12.2}  {}",
             "total energy per particle",
-            with_error(e.ours, e.stderr),
+            with_error_marked(e.ours, e.stderr, e.plateau),
             e.walton_braun,
             e.hoover,
             e.deviation_sigmas,
@@ -416,6 +423,9 @@ impl Validation {
             self.components.len() + 1,
             hoover_energy_sigma()
         );
+        if !(e.plateau && self.components.iter().all(|c| c.plateau)) {
+            let _ = writeln!(out, "{NO_PLATEAU_NOTE}");
+        }
         out
     }
 }

@@ -34,7 +34,7 @@ pub struct Sample<'a> {
 }
 
 /// A mean with its standard error.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Estimate {
     /// Mean.
     pub mean: f64,
@@ -52,6 +52,13 @@ fn levelled() -> bool {
     true
 }
 
+impl Default for Estimate {
+    /// Zero, exactly.
+    fn default() -> Self {
+        Self::exact(0.0)
+    }
+}
+
 impl Estimate {
     /// A value known exactly (no error).
     pub fn exact(mean: f64) -> Self {
@@ -64,12 +71,30 @@ impl Estimate {
 }
 
 /// Nine components with their standard errors, row-major (`[row][column]`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TensorEstimate {
     /// Means.
     pub mean: [[f64; 3]; 3],
     /// Standard errors.
     pub stderr: [[f64; 3]; 3],
+    /// Whether each error levelled off (see [`Estimate::plateau`]).
+    #[serde(default = "all_levelled")]
+    pub plateau: [[bool; 3]; 3],
+}
+
+fn all_levelled() -> [[bool; 3]; 3] {
+    [[true; 3]; 3]
+}
+
+impl Default for TensorEstimate {
+    /// Zero, exactly.
+    fn default() -> Self {
+        Self {
+            mean: [[0.0; 3]; 3],
+            stderr: [[0.0; 3]; 3],
+            plateau: all_levelled(),
+        }
+    }
 }
 
 /// What observers contribute to a run's summary.

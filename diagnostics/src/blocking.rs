@@ -14,11 +14,15 @@
 //! says which: it is false when the coarsest level's error exceeds that of
 //! two levels finer (blocks a quarter as long) by more than [`RISE`] times
 //! the coarsest estimate's own relative uncertainty, `1 / sqrt(2 (n - 1))`
-//! for `n` blocks. A flat curve passes; one still rising by the factor of
-//! about 2 of a correlation time longer than the blocks does not. (Seen in
-//! the benchmark scene at N = 8000 over a strain of 40: the temperature's
-//! error read 0.0005-0.0009 while five runs from different seeds scattered
-//! by 0.0022.)
+//! for `n` blocks (the finer estimate's own noise, correlated with the
+//! coarsest one's, is left out: the test is a little stricter than 3 sigma).
+//! A flat curve passes; one still rising as it does while the correlation
+//! time exceeds the blocks (about 2x over two levels) does not. Series of
+//! fewer than `4 MIN_BLOCKS` = 128 samples have too few levels to tell and
+//! count as without a plateau. (Seen in the benchmark scene at N = 8000 over
+//! a strain of 40: the temperature's error read 0.0005-0.0009 while five
+//! runs from different seeds scattered by 0.0022.) A plateau is needed, not
+//! enough: a mode slower than the longest blocks can look flat.
 
 use shearcell_core::observer::Estimate;
 
@@ -35,7 +39,8 @@ pub struct Blocked {
     /// Standard error of the mean.
     pub stderr: f64,
     /// Whether the errors of the coarsest levels levelled off (see the
-    /// module's notes). Series too short for three levels have none.
+    /// module's notes). Series of fewer than 128 samples (three levels of
+    /// [`MIN_BLOCKS`] blocks or more) have none; NaN errors have none.
     pub plateau: bool,
 }
 
@@ -56,8 +61,9 @@ pub fn standard_error(x: &[f64]) -> f64 {
 /// The blocking analysis of a correlated series: its error, and whether that
 /// levelled off.
 ///
-/// Series too short to block ([`MIN_BLOCKS`] samples or fewer) get the naive
-/// error; a series of fewer than two samples gets infinity.
+/// Series too short to block (fewer than `2 MIN_BLOCKS` samples) get the
+/// naive error; a series of fewer than two samples gets infinity; one with a
+/// NaN or infinite value, NaN.
 pub fn blocked(x: &[f64]) -> Blocked {
     if x.len() < 2 {
         return Blocked {
@@ -72,16 +78,29 @@ pub fn blocked(x: &[f64]) -> Blocked {
         level = level.chunks_exact(2).map(|p| 0.5 * (p[0] + p[1])).collect();
         errors.push((naive_error(&level), level.len()));
     }
-    let stderr = errors.iter().map(|e| e.0).fold(0.0, f64::max);
-    let plateau = match errors[..] {
-        _ if stderr == 0.0 => true,
+    if errors.iter().any(|e| e.0.is_nan()) {
+        return Blocked {
+            stderr: f64::NAN,
+            plateau: false,
+        };
+    }
+    Blocked {
+        stderr: errors.iter().map(|e| e.0).fold(0.0, f64::max),
+        plateau: levelled(&errors),
+    }
+}
+
+/// Whether the errors of blocking levels (error, blocks), finest first, end
+/// on a plateau (see the module's notes).
+fn levelled(errors: &[(f64, usize)]) -> bool {
+    match errors[..] {
+        _ if errors.iter().all(|e| e.0 == 0.0) => true,
         [.., (finer, _), _, (coarsest, blocks)] => {
             let spread = 1.0 / (2.0 * (blocks as f64 - 1.0)).sqrt();
             coarsest <= finer * (1.0 + RISE * spread)
         }
         _ => false,
-    };
-    Blocked { stderr, plateau }
+    }
 }
 
 fn naive_error(x: &[f64]) -> f64 {
@@ -221,6 +240,36 @@ mod tests {
             }
         );
         assert!(!blocked(&[1.0, 2.0, 3.0]).plateau, "too short to tell");
+    }
+
+    #[test]
+    fn the_plateau_test_compares_the_coarsest_level_with_two_finer() {
+        // 65 blocks at the coarsest level: a relative spread of 1/sqrt(128).
+        let bound = 1.0 + RISE / 128f64.sqrt();
+        let levels = |coarsest: f64| [(0.5, 520), (1.0, 260), (1.5, 130), (coarsest, 65)];
+        assert!(levelled(&levels(bound * 0.999)));
+        assert!(!levelled(&levels(bound * 1.001)));
+        // Two levels finer, not one: flat over the last step but risen by
+        // half over two is no plateau; the other way round is one.
+        assert!(!levelled(&[(0.01, 520), (1.0, 260), (1.5, 130), (1.5, 65)]));
+        assert!(levelled(&[(0.01, 520), (1.0, 260), (0.8, 130), (1.2, 65)]));
+        // Fewer than three levels: too few to tell.
+        assert!(!levelled(&[(1.0, 130), (1.0, 65)]));
+        assert!(
+            !blocked(&ar1(0.0, 127, 3)).plateau,
+            "127 samples: two levels"
+        );
+        assert!(blocked(&ar1(0.0, 128, 3)).plateau, "128 samples: three");
+    }
+
+    #[test]
+    fn a_nan_or_an_infinity_makes_the_error_nan_without_a_plateau() {
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut x = ar1(0.0, 4000, 5);
+            x[17] = bad;
+            let b = blocked(&x);
+            assert!(b.stderr.is_nan() && !b.plateau, "{bad}: {b:?}");
+        }
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Named per-sample columns, shared by the observers.
 
-use crate::blocking::{estimate, standard_error};
+use crate::blocking::{blocked, estimate};
 use shearcell_core::observer::{Estimate, Report, TensorEstimate};
 
 /// Per-sample values of a fixed set of named columns.
@@ -96,7 +96,8 @@ impl Columns {
             for (b, rb) in AXES.iter().enumerate() {
                 let s = self.get(&format!("{prefix}_{ra}{rb}"));
                 t.mean[a][b] = crate::blocking::mean(s);
-                t.stderr[a][b] = standard_error(s);
+                let e = blocked(s);
+                (t.stderr[a][b], t.plateau[a][b]) = (e.stderr, e.plateau);
             }
         }
         t
@@ -111,4 +112,33 @@ pub fn tensor_names(prefix: &str) -> Vec<String> {
     AXES.iter()
         .flat_map(|a| AXES.iter().map(move |b| format!("{prefix}_{a}{b}")))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tensor_component_that_drifts_over_the_run_has_no_plateau() {
+        // Independent uniform draws (splitmix64), then one slow component.
+        let uniform = |i: u64| {
+            let mut z = i.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut c = Columns::new(tensor_names("s"));
+        for t in 0..4000u64 {
+            let mut row: Vec<f64> = (0..9).map(|k| uniform(t * 9 + k + 1)).collect();
+            // s_xy: a slow swing, correlated over the whole run.
+            row[1] = (t as f64 * std::f64::consts::PI / 4000.0).sin();
+            c.push(&row);
+        }
+        let t = c.tensor("s");
+        for (k, name) in tensor_names("s").iter().enumerate() {
+            let (a, b) = (k / 3, k % 3);
+            assert_eq!(t.plateau[a][b], k != 1, "{name}");
+            assert_eq!(t.stderr[a][b], blocked(c.get(name)).stderr, "{name}");
+        }
+    }
 }
