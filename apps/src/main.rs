@@ -102,6 +102,10 @@ enum Command {
         /// Write the records as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Print the scene file of the first --n and --nu (for `shearcell
+        /// run`, e.g. with longer run lengths) instead of timing anything.
+        #[arg(long)]
+        scene: bool,
     },
 }
 
@@ -167,7 +171,19 @@ fn dispatch(command: Command) -> Result<()> {
             skin,
             inner_skin,
             json,
-        } => bench(n, nu, threads, (skin, inner_skin), json),
+            scene,
+        } => {
+            let first = |v: &[f64]| v.first().copied();
+            match (scene, n.first(), nu.first()) {
+                (true, Some(&n), Some(&nu)) => {
+                    let toml = shearcell_app::bench::scene_toml;
+                    print!("{}", toml(n, nu, first(&skin), first(&inner_skin)));
+                    Ok(())
+                }
+                (true, ..) => Err(anyhow::anyhow!("bench --scene needs an --n and a --nu")),
+                (false, ..) => bench(n, nu, threads, (skin, inner_skin), json),
+            }
+        }
         Command::Check {
             what: CheckWhat::Stability { out, convergence },
         } => check_stability(&out, convergence),

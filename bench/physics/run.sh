@@ -1,0 +1,111 @@
+#!/usr/bin/env bash
+# Same physics after the speed work: the benchmark scene of issue 6 (`shearcell bench
+# --scene`), run long by this checkout and by a reference revision from before the speed
+# work, and their averages compared within the runs' own error bars (README.md beside
+# this file).
+#
+#   bench/physics/run.sh [--out DIR]
+#
+# Environment (all optional):
+#   REF            reference revision (default ede7556: the serial engine with the plain
+#                  Verlet list and pair loop, before any of issue 6's speed work)
+#   SIZES          particle counts, each a cube n^3          (default "1000 8000")
+#   NUS            solids fractions                           (default "0.3 0.5")
+#   SEEDS          seeds: each (N, nu) runs once per seed on each code (default "7 8 9")
+#   THREADS        this checkout's thread counts; the reference is serial (default "1 2");
+#                  every seed runs on the first, the first seed also on the others (to
+#                  check the bits)
+#   WARMUP_STRAIN  strain before averaging, from the lattice  (default 10)
+#   STRAIN_SMALL   production strain for N < 8000            (default 200)
+#   STRAIN_LARGE   production strain for N >= 8000           (default 40)
+#   REF_DIR        where the reference is checked out (git worktree, in REF_DIR/src) and
+#                  built                         (default ${TMPDIR:-/tmp}/shearcell-ref-<rev>)
+#   SKIP_BUILD=1   do not build this checkout (cargo build --release)
+#   SHEARCELL      this checkout's executable (default ${CARGO_TARGET_DIR:-<repo>/target}/release/shearcell)
+#
+# Output: a table on stdout and DIR/results.csv (one row per (N, nu, quantity): each
+# code's mean over the seeds, its standard error, and z = difference / combined
+# standard error); the runs' folders (summary.json, timeseries.csv) in DIR/work/. DIR
+# defaults to this script's folder. The reference is checked out with `git worktree`
+# and built in REF_DIR. Exit status 1 if some |z| > 4 or if this checkout's runs on
+# different thread counts are not the same to the bit.
+set -euo pipefail
+
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+ROOT="$(cd "$HERE/../.." && pwd)"
+OUT="$HERE"
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --out) OUT="$2"; shift 2 ;;
+        --out=*) OUT="${1#--out=}"; shift ;;
+        -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; exit 0 ;;
+        *) echo "run.sh: unknown argument: $1" >&2; exit 2 ;;
+    esac
+done
+mkdir -p "$OUT/work"
+OUT="$(cd "$OUT" && pwd)"
+WORK="$OUT/work"
+
+REF="${REF:-ede7556}"
+SIZES="${SIZES:-1000 8000}"
+NUS="${NUS:-0.3 0.5}"
+SEEDS="${SEEDS:-7 8 9}"
+THREADS="${THREADS:-1 2}"
+WARMUP_STRAIN="${WARMUP_STRAIN:-10}"
+STRAIN_SMALL="${STRAIN_SMALL:-200}"
+STRAIN_LARGE="${STRAIN_LARGE:-40}"
+
+log() { echo "[physics] $*" >&2; }
+
+SHEARCELL="${SHEARCELL:-${CARGO_TARGET_DIR:-$ROOT/target}/release/shearcell}"
+if [ "${SKIP_BUILD:-0}" != 1 ]; then
+    log "building this checkout"
+    (cd "$ROOT" && cargo build --release --quiet)
+fi
+
+REF_REV="$(git -C "$ROOT" rev-parse --short "$REF^{commit}")"
+REF_DIR="${REF_DIR:-${TMPDIR:-/tmp}/shearcell-ref-$REF_REV}"
+if [ ! -d "$REF_DIR/src" ]; then
+    rm -rf "$REF_DIR/src"
+    git -C "$ROOT" worktree prune
+    git -C "$ROOT" worktree add --detach "$REF_DIR/src" "$REF_REV" >&2
+fi
+log "building the reference $REF_REV"
+(cd "$REF_DIR/src" && CARGO_TARGET_DIR="$REF_DIR/target" cargo build --release --quiet)
+REF_BIN="$REF_DIR/target/release/shearcell"
+
+# One run: code label, executable, scene file, extra arguments.
+run() {
+    local label="$1" bin="$2" scene="$3"
+    shift 3
+    local dir="$WORK/$label"
+    log "$label"
+    "$bin" run "$scene" --out "$dir" --quiet "$@" > "$dir.log" 2>&1 \
+        || { cat "$dir.log" >&2; exit 1; }
+}
+
+CASES=()
+for n in $SIZES; do
+    for nu in $NUS; do
+        strain="$STRAIN_SMALL"
+        [ "$n" -ge 8000 ] && strain="$STRAIN_LARGE"
+        first=1
+        for seed in $SEEDS; do
+            scene="$WORK/scene-$n-$nu-s$seed.toml"
+            "$SHEARCELL" bench --scene --n "$n" --nu "$nu" \
+                | sed -e "s/^seed = .*/seed = $seed/" \
+                      -e "s/^warmup_time = .*/warmup_strain = $WARMUP_STRAIN/" \
+                      -e "s/^production_time = .*/production_strain = $strain/" > "$scene"
+            run "ref-$n-$nu-s$seed" "$REF_BIN" "$scene"
+            for t in $THREADS; do
+                if [ "$first" = 1 ] || [ "$t" = "${THREADS%% *}" ]; then
+                    run "head-$n-$nu-s$seed-t$t" "$SHEARCELL" "$scene" --threads "$t"
+                fi
+            done
+            first=0
+        done
+        CASES+=("$n:$nu")
+    done
+done
+
+python3 "$HERE/compare.py" "$WORK" "$OUT/results.csv" "$REF_REV" "$SEEDS" "$THREADS" "${CASES[@]}"
