@@ -254,10 +254,12 @@ pub fn row(r: &Record) -> String {
 /// Where each thread's time went, in microseconds per step: the calling
 /// thread alone (outside the parallel passes: the helpers idle), then per
 /// member its work and its waits inside the passes (at the barriers between
-/// phases; the caller also for the helpers to finish).
+/// phases; the caller also for the helpers to finish), and of those waits the
+/// ones at the barrier after the drifts and after the pair loops.
 pub fn member_table(records: &[Record]) -> String {
     let mut out = format!(
-        "{:>7} {:>5} {:>7} {:>12}   per member: working / waiting (us per step)\n",
+        "{:>7} {:>5} {:>7} {:>12}   per member: working / waiting [after drift, after pairs] \
+         (us per step)\n",
         "N", "nu", "threads", "alone us"
     );
     for r in records {
@@ -272,10 +274,12 @@ pub fn member_table(records: &[Record]) -> String {
             (wall - in_passes).max(0.0) * per_step
         );
         for m in &r.members {
+            let [drift, pairs, tail] = m.at_barriers.map(|s| s * per_step);
             out += &format!(
-                " {:>8.2} / {:<6.2}",
+                " {:>8.2} / {:<6.2} [{drift:.2}, {:.2}]",
                 m.working * per_step,
-                m.waiting * per_step
+                m.waiting * per_step,
+                pairs + tail
             );
         }
         out += "\n";

@@ -79,8 +79,8 @@ struct Shared {
 struct Clock {
     /// Inside jobs: work and barriers.
     in_jobs: AtomicU64,
-    /// At the barriers between a job's phases.
-    at_barriers: AtomicU64,
+    /// At the barriers after each phase of a round (`own`, `read`, `tail`).
+    at_barriers: [AtomicU64; 3],
     /// The caller, waiting for the helpers to finish a job.
     for_helpers: AtomicU64,
 }
@@ -101,6 +101,11 @@ pub struct MemberTime {
     /// Seconds waiting inside jobs: at the barriers between phases, and (the
     /// caller) for the helpers to finish.
     pub waiting: f64,
+    /// The part of `waiting` at the barriers after each phase of a round of
+    /// [`Team::run_cycles`]: `own`, `read`, and `tail` (between rounds that
+    /// have no `own`).
+    #[serde(default)]
+    pub at_barriers: [f64; 3],
 }
 
 impl Shared {
@@ -233,7 +238,10 @@ impl Team {
     pub fn set_timed(&mut self, on: bool) {
         let s = &*self.shared;
         for c in s.clocks.iter() {
-            for counter in [&c.in_jobs, &c.at_barriers, &c.for_helpers] {
+            for counter in [&c.in_jobs, &c.for_helpers]
+                .into_iter()
+                .chain(&c.at_barriers)
+            {
                 counter.store(0, Ordering::Relaxed);
             }
         }
@@ -248,10 +256,12 @@ impl Team {
             .clocks
             .iter()
             .map(|c| {
-                let barriers = seconds(&c.at_barriers);
+                let at_barriers = c.at_barriers.each_ref().map(seconds);
+                let barriers: f64 = at_barriers.iter().sum();
                 MemberTime {
                     working: seconds(&c.in_jobs) - barriers,
                     waiting: barriers + seconds(&c.for_helpers),
+                    at_barriers,
                 }
             })
             .collect()
@@ -413,7 +423,7 @@ impl Team {
                     arrived.fetch_add(1, Ordering::AcqRel);
                     wait_until(|| arrived.load(Ordering::Acquire) >= m * barriers);
                     if let Some(t) = at {
-                        Clock::add(&s.clocks[rank].at_barriers, t);
+                        Clock::add(&s.clocks[rank].at_barriers[p % 3], t);
                     }
                 }
                 // An end at or before phase p is asked in a phase at or
@@ -777,6 +787,18 @@ mod tests {
                     (work - expect.0).abs() < 12.0 && (wait - expect.1).abs() < 12.0,
                     "{members} members, rank {rank}: working {work} ms, waiting {wait} ms, \
                      expected {expect:?}"
+                );
+                // Of the waits, those after `own` and after `read`.
+                let at = match (rank == 0, rank == last) {
+                    (true, true) => [0.0, 0.0],
+                    (true, false) => [60.0, 0.0],
+                    (false, true) => [0.0, 30.0],
+                    (false, false) => [60.0, 30.0],
+                };
+                let got = [ms(t.at_barriers[0]), ms(t.at_barriers[1])];
+                assert!(
+                    got.iter().zip(at).all(|(g, a)| (g - a).abs() < 12.0),
+                    "{members} members, rank {rank}: at the barriers {got:?}, expected {at:?}"
                 );
             }
             // Untimed jobs add nothing.
