@@ -1156,21 +1156,28 @@ fn evidence_section(md: &mut String, study: &Study, summaries: &BTreeMap<String,
             rows.iter()
                 .find(|r| (r["fraction"].as_f64().unwrap_or(-1.0) - f).abs() < 1e-9)
                 .and_then(|r| {
+                    let e = &r["p_yy_reduced"];
                     Some((
-                        r["p_yy_reduced"]["mean"].as_f64()?,
-                        r["p_yy_reduced"]["stderr"].as_f64()?,
+                        e["mean"].as_f64()?,
+                        e["stderr"].as_f64()?,
+                        e["plateau"].as_bool().unwrap_or(true),
                     ))
                 })
         };
-        if let (Some((half, _)), Some((full, se))) = (at(0.5), at(1.0)) {
+        if let (Some((half, ..)), Some((full, se, plateau))) = (at(0.5), at(1.0)) {
             let second = 2.0 * full - half;
             // Each half's error is about sqrt(2) times the whole run's.
             let z = (second - half) / (2.0 * se).max(1e-300);
             if z.abs() > 3.0 {
                 drifting.push(format!(
-                    "{} ({:+.1} %, z = {z:.1})",
+                    "{} ({:+.1} %, z = {z:.1}{})",
                     p.id,
-                    100.0 * (second - half) / full
+                    100.0 * (second - half) / full,
+                    if plateau {
+                        ""
+                    } else {
+                        ", an upper bound: the error did not level off"
+                    }
                 ));
             }
         }

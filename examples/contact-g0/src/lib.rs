@@ -199,7 +199,7 @@ impl Observer for ContactG0 {
                 "method": "shell average over [sigma, sigma + shell_width), not extrapolated",
                 "shell": [self.shell.0, self.shell.1],
                 "samples": self.g0.len(),
-                "measured": {"mean": measured.mean, "stderr": measured.stderr},
+                "measured": measured,
                 "carnahan_starling": cs,
                 "measured_over_carnahan_starling": measured.mean / cs,
             }),
