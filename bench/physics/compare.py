@@ -1,6 +1,6 @@
 """Compare the averages of the reference's and this checkout's runs (see run.sh).
 
-usage: compare.py WORK RESULTS_CSV REF_REV "SEEDS" "THREADS" N:NU...
+usage: compare.py WORK RESULTS_CSV HEAD_REV REF_REV "SEEDS" "THREADS" N:NU...
 
 Each code's estimate of a quantity is the mean over its seeds' runs. Its standard
 error is the larger of two: from the runs' own block-averaged errors,
@@ -44,21 +44,27 @@ def series(work, label):
 
 
 def pooled(runs, key):
-    """Mean over the runs, its standard error, and the ratio of the scatter's
-    error to the blocking one (None for a single run)."""
-    means = [r["quantities"][key]["mean"] for r in runs]
+    """Mean over the runs, its standard error, the ratio of the scatter's error
+    to the blocking one (None for a single run or no blocked error), and how
+    many runs' errors had no plateau."""
+    est = [r["quantities"][key] for r in runs]
+    means = [e["mean"] for e in est]
+    # serde writes a NaN or infinite error as null.
+    errors = [math.inf if e["stderr"] is None else e["stderr"] for e in est]
+    no_plateau = sum(not e.get("plateau", True) for e in est)
     k = len(means)
-    blocked = math.sqrt(sum(r["quantities"][key]["stderr"] ** 2 for r in runs)) / k
+    blocked = math.sqrt(sum(s * s for s in errors)) / k
     if k < 2:
-        return means[0], blocked, None
+        return means[0], blocked, None, no_plateau
     scatter = statistics.stdev(means) / math.sqrt(k)
-    return statistics.fmean(means), max(blocked, scatter), scatter / blocked
+    ratio = scatter / blocked if 0 < blocked < math.inf else None
+    return statistics.fmean(means), max(blocked, scatter), ratio, no_plateau
 
 
 def main():
-    work, out, ref_rev, seeds, threads = sys.argv[1:6]
+    work, out, head_rev, ref_rev, seeds, threads = sys.argv[1:7]
     seeds, threads = seeds.split(), threads.split()
-    cases = [c.split(":") for c in sys.argv[6:]]
+    cases = [c.split(":") for c in sys.argv[7:]]
     rows, failed = [], False
     for n, nu in cases:
         ref = [summary(work, f"ref-{n}-{nu}-s{s}") for s in seeds]
@@ -68,30 +74,34 @@ def main():
         print(f"\nN = {n}, nu = {nu}: {len(seeds)} seeds, production strain {strain:g} each"
               f" (reference {wall[0]:.0f} s in all, this checkout on {threads[0]}"
               f" thread(s) {wall[1]:.0f} s)")
-        print(f"{'quantity':<24}{'reference ' + ref_rev:>24}{'this checkout':>24}"
-              f"{'z':>7}{'scatter/blocking':>18}")
+        print(f"{'quantity':<24}{'reference ' + ref_rev:>24}{'this checkout ' + head_rev:>24}"
+              f"{'z':>7}{'scatter/blocking':>18}{'no plateau':>12}")
         for key, label in QUANTITIES:
-            (rm, rs, rr), (hm, hs, hr) = pooled(ref, key), pooled(head, key)
+            (rm, rs, rr, rp), (hm, hs, hr, hp) = pooled(ref, key), pooled(head, key)
             se = math.hypot(rs, hs)
             z = (hm - rm) / se if se > 0 else 0.0
             mark = "  <-" if abs(z) > FLAG else ""
             failed |= abs(z) > FAIL
             ratios = " ".join("-" if r is None else f"{r:.1f}" for r in (rr, hr))
             print(f"{label:<24}{rm:>14.5g} ± {rs:<7.2g}{hm:>14.5g} ± {hs:<7.2g}"
-                  f"{z:>7.2f}{ratios:>18}{mark}")
-            rows.append([n, nu, key, len(seeds), rm, rs, hm, hs, z])
+                  f"{z:>7.2f}{ratios:>18}{f'{rp} {hp}':>12}{mark}")
+            rows.append([n, nu, key, len(seeds), rm, rs, hm, hs, z, rr, hr, rp, hp])
         one = f"head-{n}-{nu}-s{seeds[0]}-t{threads[0]}"
         for t in threads[1:]:
             same = series(work, one) == series(work, f"head-{n}-{nu}-s{seeds[0]}-t{t}")
             failed |= not same
+            rows.append([n, nu, f"same_bits_on_{t}_threads", 1, "", "", "", "", "",
+                         "", "", "", int(same)])
             print(f"seed {seeds[0]}'s time series on {t} threads and on {threads[0]}: "
                   f"{'the same to the bit' if same else 'DIFFERENT'}")
     with open(out, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["N", "nu", "quantity", "seeds", "ref_mean", "ref_stderr",
-                    "head_mean", "head_stderr", "z"])
-        w.writerows(rows)
-    zs = [abs(r[-1]) for r in rows]
+                    "head_mean", "head_stderr", "z", "ref_scatter_over_blocking",
+                    "head_scatter_over_blocking", "ref_runs_without_plateau",
+                    "head_runs_without_plateau", "head_rev", "ref_rev"])
+        w.writerows(row + [head_rev, ref_rev] for row in rows)
+    zs = [abs(r[8]) for r in rows if r[8] != ""]
     print(f"\n{len(zs)} comparisons: largest |z| {max(zs):.2f},"
           f" {sum(z > 2 for z in zs)} with |z| > 2 (about {0.046 * len(zs):.1f} expected"
           f" by chance for independent quantities; these are correlated),"

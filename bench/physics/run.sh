@@ -19,7 +19,7 @@
 #   STRAIN_SMALL   production strain for N < 8000            (default 200)
 #   STRAIN_LARGE   production strain for N >= 8000           (default 40)
 #   REF_DIR        where the reference is checked out (git worktree, in REF_DIR/src) and
-#                  built                         (default ${TMPDIR:-/tmp}/shearcell-ref-<rev>)
+#                  built          (default ${CARGO_TARGET_DIR:-<repo>/target}/physics-ref-<rev>)
 #   SKIP_BUILD=1   do not build this checkout (cargo build --release)
 #   SHEARCELL      this checkout's executable (default ${CARGO_TARGET_DIR:-<repo>/target}/release/shearcell)
 #
@@ -57,22 +57,36 @@ STRAIN_LARGE="${STRAIN_LARGE:-40}"
 
 log() { echo "[physics] $*" >&2; }
 
+read -r -a SEED_LIST <<< "$SEEDS"
+read -r -a THREAD_LIST <<< "$THREADS"
+
 SHEARCELL="${SHEARCELL:-${CARGO_TARGET_DIR:-$ROOT/target}/release/shearcell}"
 if [ "${SKIP_BUILD:-0}" != 1 ]; then
     log "building this checkout"
     (cd "$ROOT" && cargo build --release --quiet)
 fi
 
-REF_REV="$(git -C "$ROOT" rev-parse --short "$REF^{commit}")"
-REF_DIR="${REF_DIR:-${TMPDIR:-/tmp}/shearcell-ref-$REF_REV}"
-if [ ! -d "$REF_DIR/src" ]; then
-    rm -rf "$REF_DIR/src"
+REF_HASH="$(git -C "$ROOT" rev-parse --verify --quiet "$REF^{commit}")" \
+    || { echo "run.sh: no commit $REF here (a shallow clone? git fetch --unshallow)" >&2; exit 2; }
+REF_REV="$(git -C "$ROOT" rev-parse --short "$REF_HASH")"
+REF_DIR="${REF_DIR:-${CARGO_TARGET_DIR:-$ROOT/target}/physics-ref-$REF_REV}"
+# Reuse the reference's checkout only if it is that commit, unchanged.
+if [ "$(git -C "$REF_DIR/src" rev-parse HEAD 2>/dev/null)" != "$REF_HASH" ] \
+    || ! git -C "$REF_DIR/src" diff --quiet HEAD 2>/dev/null; then
+    git -C "$ROOT" worktree remove --force "$REF_DIR/src" 2>/dev/null || rm -rf "$REF_DIR/src"
     git -C "$ROOT" worktree prune
-    git -C "$ROOT" worktree add --detach "$REF_DIR/src" "$REF_REV" >&2
+    git -C "$ROOT" worktree add --detach "$REF_DIR/src" "$REF_HASH" >&2
 fi
 log "building the reference $REF_REV"
 (cd "$REF_DIR/src" && CARGO_TARGET_DIR="$REF_DIR/target" cargo build --release --quiet)
-REF_BIN="$REF_DIR/target/release/shearcell"
+
+# Copies of both executables, so that a rebuild while this runs changes nothing.
+mkdir -p "$WORK/bin"
+cp "$SHEARCELL" "$WORK/bin/head"
+cp "$REF_DIR/target/release/shearcell" "$WORK/bin/ref"
+HEAD_REV="$(git -C "$ROOT" rev-parse --short HEAD)"
+[ -n "$(git -C "$ROOT" status --porcelain --untracked-files=no)" ] && HEAD_REV="$HEAD_REV+changes"
+log "this checkout: $HEAD_REV; reference: $REF_REV"
 
 # One run: code label, executable, scene file, extra arguments.
 run() {
@@ -89,23 +103,26 @@ for n in $SIZES; do
     for nu in $NUS; do
         strain="$STRAIN_SMALL"
         [ "$n" -ge 8000 ] && strain="$STRAIN_LARGE"
-        first=1
-        for seed in $SEEDS; do
+        for seed in "${SEED_LIST[@]}"; do
             scene="$WORK/scene-$n-$nu-s$seed.toml"
-            "$SHEARCELL" bench --scene --n "$n" --nu "$nu" \
+            "$WORK/bin/head" bench --scene --n "$n" --nu "$nu" \
                 | sed -e "s/^seed = .*/seed = $seed/" \
                       -e "s/^warmup_time = .*/warmup_strain = $WARMUP_STRAIN/" \
                       -e "s/^production_time = .*/production_strain = $strain/" > "$scene"
-            run "ref-$n-$nu-s$seed" "$REF_BIN" "$scene"
-            for t in $THREADS; do
-                if [ "$first" = 1 ] || [ "$t" = "${THREADS%% *}" ]; then
-                    run "head-$n-$nu-s$seed-t$t" "$SHEARCELL" "$scene" --threads "$t"
+            for line in "seed = $seed" "warmup_strain = $WARMUP_STRAIN" "production_strain = $strain"; do
+                grep -qxF "$line" "$scene" \
+                    || { echo "run.sh: could not set '$line' in the scene of bench --scene" >&2; exit 1; }
+            done
+            run "ref-$n-$nu-s$seed" "$WORK/bin/ref" "$scene"
+            for t in "${THREAD_LIST[@]}"; do
+                if [ "$seed" = "${SEED_LIST[0]}" ] || [ "$t" = "${THREAD_LIST[0]}" ]; then
+                    run "head-$n-$nu-s$seed-t$t" "$WORK/bin/head" "$scene" --threads "$t"
                 fi
             done
-            first=0
         done
         CASES+=("$n:$nu")
     done
 done
 
-python3 "$HERE/compare.py" "$WORK" "$OUT/results.csv" "$REF_REV" "$SEEDS" "$THREADS" "${CASES[@]}"
+python3 "$HERE/compare.py" "$WORK" "$OUT/results.csv" "$HEAD_REV" "$REF_REV" \
+    "${SEED_LIST[*]}" "${THREAD_LIST[*]}" "${CASES[@]}"
