@@ -30,21 +30,9 @@
 # codes). DIR defaults to this script's folder.
 set -euo pipefail
 
-HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-ROOT="$(cd "$HERE/../.." && pwd)"
-OUT="$HERE"
-while [ $# -gt 0 ]; do
-    case "$1" in
-        --out) OUT="$2"; shift 2 ;;
-        --out=*) OUT="${1#--out=}"; shift ;;
-        -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; exit 0 ;;
-        *) echo "run.sh: unknown argument: $1" >&2; exit 2 ;;
-    esac
-done
-mkdir -p "$OUT"
-OUT="$(cd "$OUT" && pwd)"
-WORK="$OUT/work"
-mkdir -p "$WORK"
+# shellcheck source=../args.sh
+source "$(dirname "${BASH_SOURCE[0]}")/../args.sh"
+bench_args "$@"
 
 SIZES="${SIZES:-125 1000 8000 64000}"
 NUS="${NUS:-0.3 0.5}"

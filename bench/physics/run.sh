@@ -31,20 +31,9 @@
 # different thread counts are not the same to the bit.
 set -euo pipefail
 
-HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-ROOT="$(cd "$HERE/../.." && pwd)"
-OUT="$HERE"
-while [ $# -gt 0 ]; do
-    case "$1" in
-        --out) OUT="$2"; shift 2 ;;
-        --out=*) OUT="${1#--out=}"; shift ;;
-        -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; exit 0 ;;
-        *) echo "run.sh: unknown argument: $1" >&2; exit 2 ;;
-    esac
-done
-mkdir -p "$OUT/work"
-OUT="$(cd "$OUT" && pwd)"
-WORK="$OUT/work"
+# shellcheck source=../args.sh
+source "$(dirname "${BASH_SOURCE[0]}")/../args.sh"
+bench_args "$@"
 
 REF="${REF:-ede7556}"
 SIZES="${SIZES:-1000 8000}"
