@@ -954,6 +954,23 @@ mod tests {
     }
 
     #[test]
+    fn a_component_whose_error_did_not_level_off_is_marked() {
+        let clean = Validation::from_summary(&summary(0.01, 0.003)).unwrap();
+        assert!(clean.components.iter().all(|c| c.plateau));
+        assert!(!clean.render().contains(NO_PLATEAU_NOTE));
+        let mut s = summary(0.01, 0.003);
+        let first = &TABLE_1[0];
+        s["tensors"][first.tensor]["plateau"] = serde_json::to_value([[true; 3]; 3]).unwrap();
+        s["tensors"][first.tensor]["plateau"][first.row][first.col] = json!(false);
+        let v = Validation::from_summary(&s).unwrap();
+        assert!(!v.components[0].plateau && v.components[1..].iter().all(|c| c.plateau));
+        let table = v.render();
+        let row = table.lines().find(|l| l.starts_with(first.name)).unwrap();
+        assert!(row.contains('†'), "{row}");
+        assert!(table.contains(NO_PLATEAU_NOTE));
+    }
+
+    #[test]
     fn json_has_the_documented_shape() {
         let v = Validation::from_summary(&summary(0.0, 0.001)).unwrap();
         let j = serde_json::to_value(&v).unwrap();

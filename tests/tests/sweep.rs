@@ -72,6 +72,14 @@ fn sweep_writes_results_resumes_and_reports() {
                     point.id
                 );
             }
+            let plateau = q["plateau"].as_bool().map(|b| b.to_string());
+            let column = format!("{name}_plateau");
+            assert_eq!(
+                table.text(row, &column),
+                plateau.as_deref(),
+                "{}: {column}",
+                point.id
+            );
         }
         let nu = s["config"]["system"]["solids_fraction"].as_f64();
         assert_eq!(table.number(row, "config.system.solids_fraction"), nu);
