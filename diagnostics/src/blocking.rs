@@ -20,7 +20,7 @@
 //! time exceeds the blocks (about 2x over two levels) does not. Series of
 //! fewer than `4 MIN_BLOCKS` = 128 samples have too few levels to tell and
 //! count as without a plateau. (Seen in the benchmark scene at N = 8000 over
-//! a strain of 40: the temperature's error read 0.0005-0.0009 while five
+//! a strain of 40: the temperature's error read 0.00044-0.00095 while five
 //! runs from different seeds scattered by 0.0022.) A plateau is needed, not
 //! enough: a mode slower than the longest blocks can look flat.
 
