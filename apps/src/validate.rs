@@ -58,7 +58,7 @@ use crate::plot::{Figure, Series, save};
 use crate::runner::{self, ProgressSink};
 use crate::table::{NO_PLATEAU_NOTE, with_error, with_error_marked};
 use anyhow::{Context, Result, ensure};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use shearcell_core::config::Scene;
 use shearcell_core::engine::{Simulation, World};
@@ -437,15 +437,8 @@ fn number(summary: &Value, key: &str) -> Result<f64> {
 }
 
 fn quantity(summary: &Value, name: &str) -> Result<Estimate> {
-    let q = &summary["quantities"][name];
-    match (q["mean"].as_f64(), q["stderr"].as_f64()) {
-        (Some(mean), Some(stderr)) => Ok(Estimate {
-            mean,
-            stderr,
-            plateau: q["plateau"].as_bool().unwrap_or(true),
-        }),
-        _ => anyhow::bail!("the run's summary has no quantity `{name}`"),
-    }
+    Estimate::deserialize(&summary["quantities"][name])
+        .with_context(|| format!("the run's summary has no quantity `{name}`"))
 }
 
 /// Components tracked in the statistical convergence table.

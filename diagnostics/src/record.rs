@@ -1,6 +1,6 @@
 //! Named per-sample columns, shared by the observers.
 
-use crate::blocking::{blocked, estimate};
+use crate::blocking::estimate;
 use shearcell_core::observer::{Estimate, Report, TensorEstimate};
 
 /// Per-sample values of a fixed set of named columns.
@@ -95,9 +95,8 @@ impl Columns {
         for (a, ra) in AXES.iter().enumerate() {
             for (b, rb) in AXES.iter().enumerate() {
                 let s = self.get(&format!("{prefix}_{ra}{rb}"));
-                t.mean[a][b] = crate::blocking::mean(s);
-                let e = blocked(s);
-                (t.stderr[a][b], t.plateau[a][b]) = (e.stderr, e.plateau);
+                let e = estimate(s);
+                (t.mean[a][b], t.stderr[a][b], t.plateau[a][b]) = (e.mean, e.stderr, e.plateau);
             }
         }
         t
@@ -138,7 +137,11 @@ mod tests {
         for (k, name) in tensor_names("s").iter().enumerate() {
             let (a, b) = (k / 3, k % 3);
             assert_eq!(t.plateau[a][b], k != 1, "{name}");
-            assert_eq!(t.stderr[a][b], blocked(c.get(name)).stderr, "{name}");
+            assert_eq!(
+                t.stderr[a][b],
+                crate::blocking::blocked(c.get(name)).stderr,
+                "{name}"
+            );
         }
     }
 }
