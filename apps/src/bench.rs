@@ -72,6 +72,10 @@ pub struct Record {
     /// thread first.
     #[serde(default)]
     pub members: Vec<MemberTime>,
+    /// Neighbour-list builds over the timed steps: from the grid, and of
+    /// the inner list (each grid build included).
+    #[serde(default)]
+    pub list_builds: (u64, u64),
 }
 
 /// Seconds by phase of the timed steps.
@@ -128,6 +132,7 @@ pub fn measure(c: Config) -> Result<Record> {
     p.plan.warmup_steps = 0;
     p.plan.production_steps = steps;
     p.sim.set_profiling(true);
+    let builds_before = p.sim.list_builds();
     let start = Instant::now();
     let hooks = Hooks {
         progress: &mut |_| {},
@@ -140,6 +145,7 @@ pub fn measure(c: Config) -> Result<Record> {
         bail!("benchmark scene stopped: {a}");
     }
     let ph = p.sim.phase_seconds();
+    let builds = p.sim.list_builds();
     Ok(Record {
         n,
         nu,
@@ -157,6 +163,7 @@ pub fn measure(c: Config) -> Result<Record> {
             observers: (wall - ph.neighbour - ph.forces - ph.integration).max(0.0),
         },
         members: p.sim.member_seconds(),
+        list_builds: (builds.0 - builds_before.0, builds.1 - builds_before.1),
     })
 }
 
@@ -216,13 +223,15 @@ pub struct BenchFile {
 /// Table header.
 pub fn header() -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>8} {:>14} {:>9} {:>9} {:>9} {:>9} {:>11}",
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>8} {:>6} {:>6} {:>14} {:>9} {:>9} {:>9} {:>9} {:>11}",
         "N",
         "nu",
         "threads",
         "skin",
         "inner",
         "steps",
+        "grid",
+        "builds",
         "part-steps/s",
         "neigh s",
         "forces s",
@@ -235,13 +244,15 @@ pub fn header() -> String {
 /// One table row.
 pub fn row(r: &Record) -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>8} {:>14.4e} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11.0}",
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>8} {:>6} {:>6} {:>14.4e} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11.0}",
         r.n,
         r.nu,
         r.threads,
         r.skin,
         r.inner_skin,
         r.steps,
+        r.list_builds.0,
+        r.list_builds.1,
         r.particle_steps_per_second,
         r.seconds.neighbour,
         r.seconds.forces,

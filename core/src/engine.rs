@@ -95,8 +95,9 @@ pub trait Simulation: Send {
     fn law_name(&self) -> &'static str;
     /// Bytes held by the per-pair history store.
     fn history_bytes(&self) -> usize;
-    /// Neighbour-list builds so far.
-    fn list_builds(&self) -> u64;
+    /// Neighbour-list builds so far: from the grid, and of the inner list
+    /// (each grid build also builds the inner list).
+    fn list_builds(&self) -> (u64, u64);
     /// Shortest binary contact duration of the law, if it has one.
     fn contact_time(&self) -> Option<f64>;
     /// Largest distance any particle moved in the last step.
@@ -496,8 +497,8 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         self.history.capacity() * std::mem::size_of::<L::History>()
     }
 
-    fn list_builds(&self) -> u64 {
-        self.list.builds
+    fn list_builds(&self) -> (u64, u64) {
+        (self.list.builds, self.list.inner_builds)
     }
 
     fn contact_time(&self) -> Option<f64> {

@@ -37,9 +37,9 @@ fn particles_are_reordered_in_memory_but_keep_their_ids() {
     run(&mut p, &mut |_| {});
     let after = &p.sim.world().particles;
     assert!(
-        p.sim.list_builds() > 40,
+        p.sim.list_builds().0 > 40,
         "only {} list builds",
-        p.sim.list_builds()
+        p.sim.list_builds().0
     );
     assert_ne!(after.id, before.id, "the engine never sorted the particles");
     let mut ids = after.id.clone();

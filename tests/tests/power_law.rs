@@ -20,7 +20,7 @@ fn a_power_law_scene_allocates_no_history_store() {
         p.sim.step(false);
     }
     assert!(
-        p.sim.list_builds() > 1,
+        p.sim.list_builds().0 > 1,
         "the list was rebuilt during the steps"
     );
     assert_eq!(p.sim.history_bytes(), 0);
