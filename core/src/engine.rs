@@ -771,6 +771,21 @@ mod tests {
     }
 
     #[test]
+    fn uneven_blocks_of_chunks_give_the_bits_of_one_thread() {
+        // 4913 spheres in five chunks, the members' bounds set by hand (the
+        // balance may move them further on the way).
+        for bounds in [vec![0, 1, 5], vec![0, 4, 5], vec![0, 1, 2, 5]] {
+            let mut fused = dense_sheared_large(1);
+            fused.team = Team::with_bounds(bounds.clone());
+            let mut single = dense_sheared_large(1);
+            let guard = StepGuard::default();
+            assert_eq!(fused.steps_unobserved(200, &guard), 200);
+            assert_eq!(single.steps_unobserved(200, &guard), 200);
+            assert!(state_bits(&fused) == state_bits(&single), "{bounds:?}");
+        }
+    }
+
+    #[test]
     fn fused_steps_stop_after_the_first_step_a_guard_trips_on() {
         // The overlap limit is passed some steps in: a fused stretch stops
         // right after that step, as a run checking after each step would.

@@ -8,7 +8,7 @@ use crate::cell::LeesEdwardsCell;
 use crate::law::{ContactLaw, PairState};
 use crate::neighbour::VerletList;
 use crate::particles::Particles;
-use crate::team::{Cycle, Next, Team, block_of_rows, lock};
+use crate::team::{Cycle, Next, Team, lock};
 use glam::{DMat3, DVec3};
 use std::ops::Range;
 use std::sync::Mutex;
@@ -168,20 +168,20 @@ pub struct Own<'a, H> {
 ///
 /// Rows of the half list are processed in fixed chunks of [`CHUNK`]
 /// particles, each member taking its block of chunks (see
-/// [`block_of_rows`]). Inside a chunk, the reaction on a partner in the same
+/// [`Team::chunks_of`]). Inside a chunk, the reaction on a partner in the same
 /// chunk is added at once; a reaction on another chunk's particle is spilled
 /// into the chunk's [`ChunkOut`], and added once all chunks are done, in
 /// chunk order, by the member that owns the particle
 /// ([`add_spills`](Self::add_spills), after a barrier): so every particle's
-/// sum runs in the same order on any number of threads, and no thread writes
-/// another's force lines.
+/// sum runs in the same order on any number of threads and whichever member
+/// runs which chunk, and no thread writes another's force lines.
 pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
     inputs: Inputs<'a, L>,
     /// Each member's forces and history (lent out for the pass), locked by
     /// that member only.
     own: Vec<Mutex<Own<'a, L::History>>>,
-    /// Members of the team (each takes its [`block_of_rows`] of chunks).
-    members: usize,
+    /// Each member's block of chunks ([`Team::chunks_of`]).
+    blocks: Vec<Range<usize>>,
     n: usize,
 }
 
@@ -195,11 +195,15 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         dt: f64,
         team: &Team,
     ) -> Self {
-        let (n, members) = (columns.force.len(), team.members());
+        let n = columns.force.len();
+        let blocks: Vec<_> = (0..team.members())
+            .map(|rank| team.chunks_of(rank, n, CHUNK))
+            .collect();
         let (mut force, mut history) = (columns.force, history);
-        let own = (0..members)
-            .map(|rank| {
-                let rows = rows_of(block_of_rows(rank, members, n, CHUNK), n);
+        let own = blocks
+            .iter()
+            .map(|b| {
+                let rows = rows_of(b.clone(), n);
                 let pairs = (list.start[rows.end] - list.start[rows.start]) as usize;
                 let (f, f_rest) = std::mem::take(&mut force).split_at_mut(rows.len());
                 let (h, h_rest) = std::mem::take(&mut history).split_at_mut(pairs);
@@ -219,14 +223,14 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
                 dt,
             },
             own,
-            members,
+            blocks,
             n,
         }
     }
 
     /// The chunks of member `rank`, in order.
     pub fn chunks(&self, rank: usize) -> Range<usize> {
-        block_of_rows(rank, self.members, self.n, CHUNK)
+        self.blocks[rank].clone()
     }
 
     /// The particles of member `rank`'s chunks.

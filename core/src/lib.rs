@@ -13,6 +13,7 @@
 //! `u_x = shear_rate * y`; stress is compressive-positive,
 //! `P = (1/V) [sum m c c + sum_{pairs} r_ij F_ij]`.
 
+pub mod balance;
 pub mod cell;
 pub mod collision;
 pub mod config;

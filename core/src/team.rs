@@ -15,7 +15,9 @@
 //! items, so a chunk on a block's edge may change member there). So the same
 //! member touches the same particles pass after pass (their data stay in its
 //! cache), and the results, returned in item order, do not depend on the
-//! number of members.
+//! number of members. The step's job moves its blocks' bounds by a chunk now
+//! and then, towards the member that waits less at its barriers
+//! ([`balance`]): when one core runs slower than the other.
 //!
 //! Timed ([`Team::set_timed`], as `shearcell bench` does), each member counts
 //! its work and its waits in the jobs ([`Team::member_times`]): the figures
@@ -34,6 +36,7 @@
 //! members read whole after the next barrier.
 #![allow(unsafe_code)]
 
+use crate::balance::{self, Balance};
 use crate::forces::PARALLEL_MIN;
 use std::cell::UnsafeCell;
 use std::ops::Range;
@@ -84,6 +87,13 @@ struct Clock {
     /// The caller, waiting for the helpers to finish a job.
     for_helpers: AtomicU64,
 }
+
+/// A member's nanoseconds at the barriers of one job of
+/// [`Team::run_cycles`], always counted (the balance reads them), on cache
+/// lines of its own.
+#[derive(Default)]
+#[repr(align(128))]
+struct Waited(AtomicU64);
 
 impl Clock {
     fn add(counter: &AtomicU64, since: Instant) {
@@ -176,6 +186,8 @@ unsafe impl Send for Shared {}
 pub struct Team {
     shared: Arc<Shared>,
     helpers: Vec<JoinHandle<()>>,
+    /// The members' blocks of chunks in [`run_cycles`](Self::run_cycles).
+    balance: Balance,
 }
 
 impl std::fmt::Debug for Team {
@@ -208,7 +220,11 @@ impl Team {
                     .expect("spawning a team thread")
             })
             .collect();
-        Self { shared, helpers }
+        Self {
+            shared,
+            helpers,
+            balance: Balance::default(),
+        }
     }
 
     /// The caller alone: no helper threads.
@@ -225,6 +241,26 @@ impl Team {
         } else {
             Self::solo()
         }
+    }
+
+    /// Member `rank`'s block of the chunks of `unit` rows of `len` in
+    /// [`run_cycles`](Self::run_cycles): the even ones ([`block_of_rows`])
+    /// until the members' waits move them ([`balance`]). They change only
+    /// when a job of `run_cycles` ends.
+    pub fn chunks_of(&self, rank: usize, len: usize, unit: usize) -> Range<usize> {
+        let m = self.members();
+        self.balance
+            .block(rank, m, len.div_ceil(unit))
+            .unwrap_or_else(|| block_of_rows(rank, m, len, unit))
+    }
+
+    /// A team whose step jobs start from these bounds between the members'
+    /// blocks of chunks (tests of what the blocks change).
+    #[cfg(test)]
+    pub fn with_bounds(bounds: Vec<usize>) -> Self {
+        let mut team = Self::new(bounds.len() - 1);
+        team.balance = Balance::with_bounds(bounds);
+        team
     }
 
     /// Number of members, the caller included.
@@ -328,6 +364,9 @@ impl Team {
             return;
         }
         let m = self.members();
+        let blocks: Vec<_> = (0..m).map(|r| self.chunks_of(r, len, unit)).collect();
+        let waits: Vec<Waited> = (0..m).map(|_| Waited::default()).collect();
+        let started = Instant::now();
         let s = &*self.shared;
         let timed = s.timed.load(Ordering::Relaxed);
         let lent = Lent {
@@ -345,7 +384,7 @@ impl Team {
         // `s.run`, not `self.run`: the job reads the clocks in `s` (one job
         // at a time still: this holds the team mutably).
         s.run(m - 1, &|rank| {
-            let b = block_of_rows(rank, m, len, unit);
+            let b = blocks[rank].clone();
             let rows = (b.start * unit).min(len)..(b.end * unit).min(len);
             let mut barriers = 0;
             let mut failed = None;
@@ -419,11 +458,12 @@ impl Team {
                 }
                 if barrier_after(p) {
                     barriers += 1;
-                    let at = timed.then(Instant::now);
+                    let at = Instant::now();
                     arrived.fetch_add(1, Ordering::AcqRel);
                     wait_until(|| arrived.load(Ordering::Acquire) >= m * barriers);
-                    if let Some(t) = at {
-                        Clock::add(&s.clocks[rank].at_barriers[p % 3], t);
+                    Clock::add(&waits[rank].0, at);
+                    if timed {
+                        Clock::add(&s.clocks[rank].at_barriers[p % 3], at);
                     }
                 }
                 // An end at or before phase p is asked in a phase at or
@@ -437,6 +477,13 @@ impl Team {
             if let Some(e) = failed {
                 resume_unwind(e);
             }
+        });
+        let seconds = |w: &Waited| w.0.load(Ordering::Relaxed) as f64 * 1e-9;
+        self.balance.learn(&balance::Job {
+            blocks: &blocks,
+            waited: &waits.iter().map(seconds).collect::<Vec<_>>(),
+            elapsed: started.elapsed().as_secs_f64(),
+            rounds: end_after.load(Ordering::Relaxed).min(3 * cycles - 1) / 3 + 1,
         });
     }
 
@@ -926,6 +973,40 @@ mod tests {
                 assert!(a.iter().enumerate().all(|(k, &x)| x == k + 2));
             }
         }
+    }
+
+    #[test]
+    fn the_step_jobs_blocks_move_away_from_a_slow_member_and_back() {
+        let mut team = Team::new(2);
+        let (mut column, mut records) = ([0u8; 8], [0u8; 8]);
+        // Jobs of 10 rounds over 8 chunks of one row; the slow member sleeps
+        // 200 us in each round's `read`, the other waits for it.
+        let mut jobs = |team: &mut Team, slow: usize| {
+            let read = |rank: usize, _, _: [&[u8]; 1], _: &mut [u8]| {
+                if rank == slow {
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+                Next::Go
+            };
+            for _ in 0..20 {
+                team.run_cycles(
+                    ([&mut column], 1),
+                    &mut records,
+                    10,
+                    Cycle {
+                        own: None,
+                        read: &read,
+                        tail: &|_, _, _| {},
+                    },
+                );
+            }
+            [0, 1].map(|rank| team.chunks_of(rank, 8, 1))
+        };
+        assert_eq!(team.chunks_of(0, 8, 1), 0..4);
+        assert_eq!(jobs(&mut team, 1), [0..7, 7..8]);
+        assert_eq!(jobs(&mut team, 0), [0..1, 1..8]);
+        // Another number of chunks starts from the even blocks.
+        assert_eq!(team.chunks_of(1, 16, 4), 2..4);
     }
 
     #[test]
