@@ -14,7 +14,7 @@
 //! per round, smoothed over jobs, exceeds [`LEAN`] times one chunk's work
 //! (a move shifts two chunks' worth of difference, so a smaller step would
 //! swing back and forth), the bound moves one chunk towards the slower
-//! member. Each member keeps at least one chunk.
+//! member. A move never empties a block.
 //!
 //! Which member runs a chunk changes nothing in the results: each chunk's
 //! sums and the order in which its reactions reach other chunks' particles

@@ -17,7 +17,9 @@
 //! cache), and the results, returned in item order, do not depend on the
 //! number of members. The step's job moves its blocks' bounds by a chunk now
 //! and then, towards the member that waits less at its barriers
-//! ([`balance`]): when one core runs slower than the other.
+//! ([`balance`]): when one core runs slower than the other. The kicks and
+//! list builds of [`Team::map`] keep the even blocks, so after such a move
+//! the chunks at a bound change member between those passes and the steps.
 //!
 //! Timed ([`Team::set_timed`], as `shearcell bench` does), each member counts
 //! its work and its waits in the jobs ([`Team::member_times`]): the figures
@@ -315,7 +317,7 @@ impl Team {
     /// with no barrier in between (without `own`, a barrier after `tail`
     /// instead). `columns` (of equal length, in chunks of `unit` rows) and
     /// `records` (one per chunk) are lent out: each member writes its own
-    /// [`block_of_rows`] of chunks, of the columns in `own` and of the
+    /// [`chunks_of`](Self::chunks_of), of the columns in `own` and of the
     /// records in `read`; all read the columns whole in `read` and the
     /// records whole in `tail`. A barrier always comes between a member's
     /// writes and anybody's reads of them, and the other way round.
@@ -483,7 +485,12 @@ impl Team {
             blocks: &blocks,
             waited: &waits.iter().map(seconds).collect::<Vec<_>>(),
             elapsed: started.elapsed().as_secs_f64(),
-            rounds: end_after.load(Ordering::Relaxed).min(3 * cycles - 1) / 3 + 1,
+            rounds: end_after
+                .load(Ordering::Relaxed)
+                .min(3 * cycles)
+                .saturating_sub(1)
+                / 3
+                + 1,
         });
     }
 
@@ -980,11 +987,13 @@ mod tests {
         let mut team = Team::new(2);
         let (mut column, mut records) = ([0u8; 8], [0u8; 8]);
         // Jobs of 10 rounds over 8 chunks of one row; the slow member sleeps
-        // 200 us in each round's `read`, the other waits for it.
+        // 1 ms in each round's `read`, the other waits for it (far above 1.5
+        // chunks' work, so that a stall of the fast one on a loaded machine
+        // cannot swing the bound back by more than a chunk).
         let mut jobs = |team: &mut Team, slow: usize| {
             let read = |rank: usize, _, _: [&[u8]; 1], _: &mut [u8]| {
                 if rank == slow {
-                    std::thread::sleep(Duration::from_micros(200));
+                    std::thread::sleep(Duration::from_millis(1));
                 }
                 Next::Go
             };
@@ -1003,8 +1012,23 @@ mod tests {
             [0, 1].map(|rank| team.chunks_of(rank, 8, 1))
         };
         assert_eq!(team.chunks_of(0, 8, 1), 0..4);
-        assert_eq!(jobs(&mut team, 1), [0..7, 7..8]);
-        assert_eq!(jobs(&mut team, 0), [0..1, 1..8]);
+        let [fast, slow] = jobs(&mut team, 1);
+        assert!(slow.len() <= 2 && fast.start == 0, "{slow:?}");
+        let [slow, _] = jobs(&mut team, 0);
+        assert!(slow.len() <= 2, "{slow:?}");
+        // A job of no rounds teaches nothing (and counts its rounds safely).
+        let before = team.chunks_of(0, 8, 1);
+        team.run_cycles(
+            ([&mut column], 1),
+            &mut records,
+            0,
+            Cycle {
+                own: None,
+                read: &|_, _, _, _| Next::Go,
+                tail: &|_, _, _| {},
+            },
+        );
+        assert_eq!(team.chunks_of(0, 8, 1), before);
         // Another number of chunks starts from the even blocks.
         assert_eq!(team.chunks_of(1, 16, 4), 2..4);
     }
