@@ -142,6 +142,7 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
         "warmup_steps": p.plan.warmup_steps,
         "production_steps": p.plan.production_steps,
     });
+    let (grid_builds, inner_builds) = sim.list_builds();
     let mut summary = json!({
         "shearcell_version": env!("CARGO_PKG_VERSION"),
         "config": config,
@@ -151,8 +152,8 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
         "production_time": outcome.production_time,
         "wall_seconds": outcome.wall_seconds,
         "particle_steps_per_second": outcome.steps as f64 * p.context.particles as f64 / outcome.wall_seconds.max(1e-9),
-        "neighbour_list_builds": sim.list_builds().0,
-        "inner_list_builds": sim.list_builds().1,
+        "neighbour_list_builds": grid_builds,
+        "inner_list_builds": inner_builds,
         "history_bytes": sim.history_bytes(),
         "quantities": rep.quantities,
         "tensors": rep.tensors,

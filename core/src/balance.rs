@@ -33,9 +33,8 @@ pub const LEAN: f64 = 1.5;
 /// The bounds between the members' blocks of chunks, and what moves them.
 #[derive(Debug, Default)]
 pub struct Balance {
-    /// Chunks the bounds are for (none yet: the blocks are the even ones).
-    chunks: usize,
-    /// Member `r` takes chunks `bounds[r]..bounds[r + 1]`.
+    /// Member `r` takes chunks `bounds[r]..bounds[r + 1]` (none yet: the
+    /// blocks are the even ones).
     bounds: Vec<usize>,
     /// For each bound, how much longer per round the member below it waited
     /// than the one above (seconds), smoothed over jobs.
@@ -61,7 +60,7 @@ impl Balance {
     /// are not for this many chunks and members (the caller then takes the
     /// even blocks).
     pub fn block(&self, rank: usize, members: usize, chunks: usize) -> Option<Range<usize>> {
-        (self.chunks == chunks && self.bounds.len() == members + 1)
+        (self.bounds.last() == Some(&chunks) && self.bounds.len() == members + 1)
             .then(|| self.bounds[rank]..self.bounds[rank + 1])
     }
 
@@ -69,7 +68,6 @@ impl Balance {
     #[cfg(test)]
     pub fn with_bounds(bounds: Vec<usize>) -> Self {
         Self {
-            chunks: *bounds.last().expect("a bound"),
             lean: vec![0.0; bounds.len()],
             bounds,
         }
@@ -83,7 +81,6 @@ impl Balance {
             return;
         }
         if self.block(0, m, chunks).is_none() {
-            self.chunks = chunks;
             self.bounds = job.blocks.iter().map(|b| b.start).chain([chunks]).collect();
             self.lean = vec![0.0; m + 1];
         }
