@@ -13,7 +13,7 @@
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use shearcell_core::config::Scene;
-use shearcell_core::prepare::prepare;
+use shearcell_core::prepare::{Prepared, prepare};
 use shearcell_core::run::{Hooks, Resume, run_from};
 use shearcell_core::team::MemberTime;
 use std::time::Instant;
@@ -122,28 +122,13 @@ sample_every = 100
 /// Measure one configuration with as many threads as the current rayon pool has.
 pub fn measure(c: Config) -> Result<Record> {
     let Config { n, nu, threads, .. } = c;
-    let scene = Scene::from_toml(&scene_toml(n, nu, c.skin, c.inner_skin))?;
-    let (skin, inner_skin) = (scene.run.skin, scene.run.inner_skin());
-    let mut p = prepare(scene)?;
-    for _ in 0..WARMUP_STEPS {
-        p.sim.step(false);
-    }
+    let mut p = prepared(&c)?;
+    warm_up(&mut p);
+    let (skin, inner_skin) = (p.scene.run.skin, p.scene.run.inner_skin());
     let steps = ((TIMED_PARTICLE_STEPS / n as f64) as u64).max(1000);
-    p.plan.warmup_steps = 0;
-    p.plan.production_steps = steps;
     p.sim.set_profiling(true);
     let builds_before = p.sim.list_builds();
-    let start = Instant::now();
-    let hooks = Hooks {
-        progress: &mut |_| {},
-        checkpoint_every: None,
-        on_checkpoint: &mut |_| {},
-    };
-    let outcome = run_from(&mut p, Resume::default(), hooks);
-    let wall = start.elapsed().as_secs_f64();
-    if let Some(a) = outcome.aborted {
-        bail!("benchmark scene stopped: {a}");
-    }
+    let wall = timed(&mut p, steps)?;
     let ph = p.sim.phase_seconds();
     let builds = p.sim.list_builds();
     Ok(Record {
@@ -165,6 +150,154 @@ pub fn measure(c: Config) -> Result<Record> {
         members: p.sim.member_seconds(),
         list_builds: (builds.0 - builds_before.0, builds.1 - builds_before.1),
     })
+}
+
+/// The benchmark scene of `c` prepared on a team of the current rayon
+/// pool's thread count.
+fn prepared(c: &Config) -> Result<Prepared> {
+    let scene = Scene::from_toml(&scene_toml(c.n, c.nu, c.skin, c.inner_skin))?;
+    Ok(prepare(scene)?)
+}
+
+/// The untimed warm-up steps.
+fn warm_up(p: &mut Prepared) {
+    for _ in 0..WARMUP_STEPS {
+        p.sim.step(false);
+    }
+}
+
+/// Wall-clock seconds of `steps` more steps of `p`, observers sampling as in
+/// a production run.
+fn timed(p: &mut Prepared, steps: u64) -> Result<f64> {
+    p.plan.warmup_steps = 0;
+    p.plan.production_steps = steps;
+    let start = Instant::now();
+    let hooks = Hooks {
+        progress: &mut |_| {},
+        checkpoint_every: None,
+        on_checkpoint: &mut |_| {},
+    };
+    let outcome = run_from(p, Resume::default(), hooks);
+    let wall = start.elapsed().as_secs_f64();
+    if let Some(a) = outcome.aborted {
+        bail!("benchmark scene stopped: {a}");
+    }
+    Ok(wall)
+}
+
+/// Rounds of a paired measurement by default.
+pub const PAIRED_ROUNDS: usize = 30;
+
+/// Particle-steps per burst of a paired measurement (about 0.06 s of one
+/// thread at N = 8000, nu = 0.5).
+const BURST_PARTICLE_STEPS: f64 = 4e6;
+
+/// One thread against many on the same state, timed in turns: the speed-up
+/// as the host stood during each round, not across minutes of its drift.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Paired {
+    /// Particles.
+    pub n: usize,
+    /// Solids fraction.
+    pub nu: f64,
+    /// Threads of the many-thread bursts.
+    pub threads: usize,
+    /// Rounds: one burst of each.
+    pub rounds: usize,
+    /// Steps per burst.
+    pub steps_per_burst: u64,
+    /// Median particle-steps per second of the one-thread bursts.
+    pub one_thread: f64,
+    /// Median particle-steps per second of the many-thread bursts.
+    pub many_threads: f64,
+    /// The rounds' speed-ups (many over one): lower quartile, median, upper
+    /// quartile.
+    pub speedup: [f64; 3],
+    /// Whether both ended with the same positions and velocities, bit for
+    /// bit (they start from one state and step alike).
+    pub same_state: bool,
+}
+
+/// `c.threads` threads against one on the benchmark scene of `c`: both
+/// start from one warmed-up state (warmed on `c.threads`), then take turns at bursts (the order
+/// swapped every round), each with observers sampling as in
+/// [`measure`]. Peak memory is not measured (both live in this process).
+pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
+    let on = |threads: usize| -> Result<Prepared> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
+        pool.install(|| prepared(&Config { threads, ..c }))
+    };
+    let (mut many, mut one) = (on(c.threads)?, on(1)?);
+    warm_up(&mut many);
+    let state = many.sim.save_state();
+    for p in [&mut one, &mut many] {
+        p.sim
+            .restore_state(state.clone())
+            .map_err(anyhow::Error::msg)?;
+    }
+    let n = c.n as f64;
+    let steps = (((BURST_PARTICLE_STEPS / n) / 100.0).round() as u64).max(1) * 100;
+    let (mut rates_one, mut rates_many, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
+    for round in 0..rounds {
+        let (t_one, t_many) = if round % 2 == 0 {
+            let t = timed(&mut one, steps)?;
+            (t, timed(&mut many, steps)?)
+        } else {
+            let t = timed(&mut many, steps)?;
+            (timed(&mut one, steps)?, t)
+        };
+        rates_one.push(steps as f64 * n / t_one);
+        rates_many.push(steps as f64 * n / t_many);
+        speedup.push(t_one / t_many);
+    }
+    let (a, b) = (one.sim.world(), many.sim.world());
+    Ok(Paired {
+        n: c.n,
+        nu: c.nu,
+        threads: c.threads,
+        rounds,
+        steps_per_burst: steps,
+        one_thread: quantile(&mut rates_one, 0.5),
+        many_threads: quantile(&mut rates_many, 0.5),
+        speedup: [0.25, 0.5, 0.75].map(|q| quantile(&mut speedup, q)),
+        same_state: a.particles.position == b.particles.position
+            && a.particles.velocity == b.particles.velocity,
+    })
+}
+
+/// The `q` quantile of `v` (the nearest rank; NaN when empty).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        len => v[((len - 1) as f64 * q).round() as usize],
+    }
+}
+
+/// The header of the paired measurements' table.
+pub fn paired_header() -> String {
+    format!(
+        "{:>7} {:>5} {:>7} {:>6} {:>6} {:>14} {:>14}   speed-up: median [quartiles], same state",
+        "N", "nu", "threads", "rounds", "steps", "1-thr p-s/s", "T-thr p-s/s"
+    )
+}
+
+/// One row of the paired measurements' table.
+pub fn paired_row(p: &Paired) -> String {
+    let [low, mid, high] = p.speedup;
+    format!(
+        "{:>7} {:>5} {:>7} {:>6} {:>6} {:>14.4e} {:>14.4e}   {mid:.3} [{low:.3}, {high:.3}], {}",
+        p.n,
+        p.nu,
+        p.threads,
+        p.rounds,
+        p.steps_per_burst,
+        p.one_thread,
+        p.many_threads,
+        if p.same_state { "yes" } else { "NO" }
+    )
 }
 
 /// Peak resident set size of this process (Linux `VmHWM`).
@@ -218,6 +351,9 @@ pub fn measure_all(configs: &[Config]) -> Result<Vec<Record>> {
 pub struct BenchFile {
     /// One record per (N, nu, threads).
     pub records: Vec<Record>,
+    /// With `--paired`: one per (N, nu, threads > 1).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub paired: Vec<Paired>,
 }
 
 /// Table header.

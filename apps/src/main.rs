@@ -106,6 +106,14 @@ enum Command {
         /// run`, e.g. with longer run lengths) instead of timing anything.
         #[arg(long)]
         scene: bool,
+        /// Time one thread against each other --threads count in turns, both
+        /// from one warmed-up state in this process, and print the speed-ups
+        /// (no memory figures), instead of one child process per record.
+        #[arg(long)]
+        paired: bool,
+        /// Rounds of --paired (one burst of each per round).
+        #[arg(long, default_value_t = shearcell_app::bench::PAIRED_ROUNDS)]
+        rounds: usize,
     },
 }
 
@@ -172,6 +180,8 @@ fn dispatch(command: Command) -> Result<()> {
             inner_skin,
             json,
             scene,
+            paired,
+            rounds,
         } => {
             let first = |v: &[f64]| v.first().copied();
             match (scene, n.first(), nu.first()) {
@@ -181,7 +191,14 @@ fn dispatch(command: Command) -> Result<()> {
                     Ok(())
                 }
                 (true, ..) => Err(anyhow::anyhow!("bench --scene needs an --n and a --nu")),
-                (false, ..) => bench(n, nu, threads, (skin, inner_skin), json),
+                (false, ..) => bench(
+                    n,
+                    nu,
+                    threads,
+                    (skin, inner_skin),
+                    paired.then_some(rounds),
+                    json,
+                ),
             }
         }
         Command::Check {
@@ -377,6 +394,7 @@ fn bench(
     nu: Vec<f64>,
     threads: Vec<usize>,
     (skin, inner_skin): (Vec<f64>, Vec<f64>),
+    paired_rounds: Option<usize>,
     json: Option<PathBuf>,
 ) -> Result<()> {
     use shearcell_app::bench;
@@ -413,6 +431,24 @@ fn bench(
             }
         }
     }
+    if let Some(rounds) = paired_rounds {
+        let many: Vec<_> = configs.into_iter().filter(|c| c.threads > 1).collect();
+        if many.is_empty() || rounds == 0 {
+            anyhow::bail!("bench --paired needs a --threads count above 1 and --rounds above 0");
+        }
+        eprintln!("{}", bench::paired_header());
+        let mut paired = Vec::new();
+        for c in many {
+            let p = bench::measure_paired(c, rounds)?;
+            eprintln!("{}", bench::paired_row(&p));
+            paired.push(p);
+        }
+        println!("{}", bench::paired_header());
+        for p in &paired {
+            println!("{}", bench::paired_row(p));
+        }
+        return write_bench_json(json, Vec::new(), paired);
+    }
     let records = if let [one] = configs[..] {
         set_threads(Some(one.threads))?;
         vec![bench::measure(one)?]
@@ -426,8 +462,17 @@ fn bench(
     }
     println!();
     print!("{}", bench::member_table(&records));
+    write_bench_json(json, records, Vec::new())
+}
+
+/// Write `shearcell bench`'s records as JSON, if asked.
+fn write_bench_json(
+    json: Option<PathBuf>,
+    records: Vec<shearcell_app::bench::Record>,
+    paired: Vec<shearcell_app::bench::Paired>,
+) -> Result<()> {
     if let Some(path) = json {
-        let file = bench::BenchFile { records };
+        let file = shearcell_app::bench::BenchFile { records, paired };
         shearcell_app::output::write_atomic(
             &path,
             serde_json::to_string_pretty(&file)?.as_bytes(),

@@ -21,13 +21,17 @@
 #   WAIT_MAX     ... but at most this many seconds            (default 120)
 #   LMP          LAMMPS executable (default: lmp, lmp_serial or lmp_stable on PATH;
 #                Debian's lammps is installed with apt-get if none is found)
+#   PAIRED_ROUNDS  rounds of `shearcell bench --paired` at N >= 4096 after the main runs: one
+#                thread against each other THREADS count in turns, in one process, so that
+#                both see the same host (default 30; 0 = skip)
 #   SKIP_BUILD=1 do not run cargo build --release
 #   SHEARCELL    shearcell executable (default ${CARGO_TARGET_DIR:-<repo>/target}/release/shearcell)
 #   SHEARCELL_ARGS  extra arguments for `shearcell bench`
 #
 # Output: a table on stdout, DIR/results.csv (medians, one row per (N, nu, threads), with
 # each code's speed-up over its own one-thread rate) and DIR/runs.csv (every run of both
-# codes). DIR defaults to this script's folder.
+# codes) and, with PAIRED_ROUNDS > 0, DIR/paired.csv (shearcell's paired speed-ups). DIR defaults
+# to this script's folder.
 set -euo pipefail
 
 # shellcheck source=../args.sh
@@ -380,3 +384,36 @@ echo
 echo "LAMMPS $LMP_VERSION ($LMP_BIN); parallel runs via: $(parallel_mode 2)"
 python3 "$PY" summarise "$RUNS" "$OUT/results.csv" "$NOTE"
 echo "results: $OUT/results.csv   every run: $RUNS"
+
+# ---------------------------------------------------------------- paired speed-ups
+# The host's speed drifts over minutes (and one core at a time); runs minutes apart
+# compare the host as much as the code. `shearcell bench --paired` takes turns at bursts
+# of one and of T threads from one state, the order swapped every round.
+PAIRED_ROUNDS="${PAIRED_ROUNDS:-30}"
+PAIRED_SIZES="$(for n in $SIZES; do [ "$n" -ge 4096 ] && printf '%s,' "$n"; done)"
+if [ "$HAVE_SC" = 1 ] && [ "$PAIRED_ROUNDS" -gt 0 ] && [ -n "$PAIRED_SIZES" ] \
+        && [ -n "$(for th in $THREADS; do [ "$th" -gt 1 ] && echo "$th"; done)" ]; then
+    echo
+    echo "shearcell, one thread against T threads in turns ($PAIRED_ROUNDS rounds per row):"
+    settle
+    json="$WORK/paired.json"
+    if "$SHEARCELL" bench --paired --rounds "$PAIRED_ROUNDS" --n "${PAIRED_SIZES%,}" \
+            --nu "$(tr -s ' ' ',' <<< "$NUS")" --threads "$(tr -s ' ' ',' <<< "$THREADS")" \
+            "${SC_EXTRA[@]}" --json "$json" 2> "$WORK/paired.err"; then
+        python3 - "$json" "$OUT/paired.csv" <<'PYEOF'
+import csv, json, sys
+rows = json.load(open(sys.argv[1]))["paired"]
+with open(sys.argv[2], "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["n", "nu", "threads", "rounds", "steps_per_burst", "one_thread_psps",
+                "many_threads_psps", "speedup_q1", "speedup_median", "speedup_q3", "same_state"])
+    for p in rows:
+        w.writerow([p["n"], p["nu"], p["threads"], p["rounds"], p["steps_per_burst"],
+                    f'{p["one_thread"]:.6g}', f'{p["many_threads"]:.6g}',
+                    *(f"{x:.4f}" for x in p["speedup"]), p["same_state"]])
+PYEOF
+        echo "paired: $OUT/paired.csv"
+    else
+        log "shearcell bench --paired failed: see $WORK/paired.err"
+    fi
+fi
