@@ -14,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use shearcell_core::config::Scene;
 use shearcell_core::prepare::{Prepared, prepare};
-use shearcell_core::run::{Hooks, Resume, run_from};
+use shearcell_core::run::{Hooks, Resume, StepGuard, run_from};
 use shearcell_core::team::MemberTime;
 use std::time::Instant;
 
@@ -219,9 +219,10 @@ pub struct Paired {
 }
 
 /// `c.threads` threads against one on the benchmark scene of `c`: both
-/// start from one warmed-up state (warmed on `c.threads`), then take turns at bursts (the order
-/// swapped every round), each with observers sampling as in
-/// [`measure`]. Peak memory is not measured (both live in this process).
+/// start from one warmed-up state (warmed on `c.threads`), then take turns
+/// at bursts (the order swapped every round), each an untimed step and then
+/// timed steps with observers sampling as in [`measure`]. Peak memory is
+/// not measured (both live in this process).
 pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
     let on = |threads: usize| -> Result<Prepared> {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -240,13 +241,21 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
     let n = c.n as f64;
     let steps = (((BURST_PARTICLE_STEPS / n) / 100.0).round() as u64).max(1) * 100;
     let (mut rates_one, mut rates_many, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
+    // A helper parked through the other copy's burst takes 1.7-2 ms to wake
+    // on this kind of machine (measured: a job of nothing after 20 ms idle);
+    // so each burst starts with one untimed step (both copies, to stay alike).
+    let guard = StepGuard::default();
+    let burst = |p: &mut Prepared| {
+        p.sim.steps_unobserved(1, &guard);
+        timed(p, steps)
+    };
     for round in 0..rounds {
         let (t_one, t_many) = if round % 2 == 0 {
-            let t = timed(&mut one, steps)?;
-            (t, timed(&mut many, steps)?)
+            let t = burst(&mut one)?;
+            (t, burst(&mut many)?)
         } else {
-            let t = timed(&mut many, steps)?;
-            (timed(&mut one, steps)?, t)
+            let t = burst(&mut many)?;
+            (burst(&mut one)?, t)
         };
         rates_one.push(steps as f64 * n / t_one);
         rates_many.push(steps as f64 * n / t_many);
