@@ -9,13 +9,18 @@
 //! `K1 = m* (pi (1 + e) / (2 t_c))^2`), dt = t_c / 50, shear rate 1. It is
 //! warmed up untimed, then timed with the default observers sampling every
 //! 100 steps.
+//!
+//! [`measure_paired`] (`--paired`) times one thread against many in turns
+//! from one state in one process instead, so that both see the host alike.
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
+use shearcell_core::DVec3;
 use shearcell_core::config::Scene;
+use shearcell_core::forces::PARALLEL_MIN;
 use shearcell_core::prepare::{Prepared, prepare};
-use shearcell_core::run::{Hooks, Resume, StepGuard, run_from};
-use shearcell_core::team::MemberTime;
+use shearcell_core::run::{Hooks, Resume, run_from};
+use shearcell_core::team::{MemberTime, SPIN};
 use std::time::Instant;
 
 /// Binary contact time of the benchmark scene.
@@ -138,7 +143,7 @@ pub fn measure(c: Config) -> Result<Record> {
         skin,
         inner_skin,
         steps,
-        particle_steps_per_second: steps as f64 * n as f64 / wall,
+        particle_steps_per_second: rate(n, steps, wall),
         peak_rss_bytes: peak_rss_bytes().unwrap_or(0),
         engine_bytes: p.sim.heap_bytes() as u64,
         seconds: Phases {
@@ -188,8 +193,10 @@ fn timed(p: &mut Prepared, steps: u64) -> Result<f64> {
 /// Rounds of a paired measurement by default.
 pub const PAIRED_ROUNDS: usize = 30;
 
-/// Particle-steps per burst of a paired measurement (about 0.06 s of one
-/// thread at N = 8000, nu = 0.5).
+/// Particle-steps per burst of a paired measurement, before rounding to
+/// whole samples (multiples of 100 steps, at least 100: 500 steps at
+/// N = 8000, about 0.06 s of one thread at nu 0.5; 100 steps, 6.4e6
+/// particle-steps, at 64000).
 const BURST_PARTICLE_STEPS: f64 = 4e6;
 
 /// One thread against many on the same state, timed in turns: the speed-up
@@ -202,9 +209,13 @@ pub struct Paired {
     pub nu: f64,
     /// Threads of the many-thread bursts.
     pub threads: usize,
+    /// Neighbour skin in diameters.
+    pub skin: f64,
+    /// Inner-list skin in diameters.
+    pub inner_skin: f64,
     /// Rounds: one burst of each.
     pub rounds: usize,
-    /// Steps per burst.
+    /// Timed steps per burst.
     pub steps_per_burst: u64,
     /// Median particle-steps per second of the one-thread bursts.
     pub one_thread: f64,
@@ -213,17 +224,29 @@ pub struct Paired {
     /// The rounds' speed-ups (many over one): lower quartile, median, upper
     /// quartile.
     pub speedup: [f64; 3],
-    /// Whether both ended with the same positions and velocities, bit for
-    /// bit (they start from one state and step alike).
+    /// Whether both ended at the same step with the same positions and
+    /// velocities, bit for bit (they start from one state and step alike).
     pub same_state: bool,
 }
 
-/// `c.threads` threads against one on the benchmark scene of `c`: both
-/// start from one warmed-up state (warmed on `c.threads`), then take turns
-/// at bursts (the order swapped every round), each an untimed step and then
-/// timed steps with observers sampling as in [`measure`]. Peak memory is
-/// not measured (both live in this process).
+/// `c.threads` threads against one on the benchmark scene of `c`
+/// (N >= [`PARALLEL_MIN`], below which both would run on one thread).
+///
+/// Both copies start from one warmed-up state (warmed on `c.threads`), then
+/// take turns at bursts, the order swapped every round. Each burst starts
+/// after a rest longer than the helpers' spin, so that every burst finds
+/// the helpers parked, and with one untimed step: a parked helper takes
+/// 1.7-2 ms to wake on this kind of machine (measured: a job of nothing
+/// after 20 ms idle). Then come the timed steps, observers sampling as in
+/// [`measure`] (without its phase clocks). Peak memory is not measured:
+/// both copies live in this process.
 pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
+    if c.n < PARALLEL_MIN {
+        bail!(
+            "bench --paired needs N >= {PARALLEL_MIN} (below, every team is one thread): N = {}",
+            c.n
+        );
+    }
     let on = |threads: usize| -> Result<Prepared> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -231,6 +254,16 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
         pool.install(|| prepared(&Config { threads, ..c }))
     };
     let (mut many, mut one) = (on(c.threads)?, on(1)?);
+    let teams = (
+        one.sim.member_seconds().len(),
+        many.sim.member_seconds().len(),
+    );
+    if teams != (1, c.threads) {
+        bail!(
+            "bench --paired: teams of {teams:?} threads, not (1, {})",
+            c.threads
+        );
+    }
     warm_up(&mut many);
     let state = many.sim.save_state();
     for p in [&mut one, &mut many] {
@@ -238,17 +271,13 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
             .restore_state(state.clone())
             .map_err(anyhow::Error::msg)?;
     }
-    let n = c.n as f64;
-    let steps = (((BURST_PARTICLE_STEPS / n) / 100.0).round() as u64).max(1) * 100;
-    let (mut rates_one, mut rates_many, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
-    // A helper parked through the other copy's burst takes 1.7-2 ms to wake
-    // on this kind of machine (measured: a job of nothing after 20 ms idle);
-    // so each burst starts with one untimed step (both copies, to stay alike).
-    let guard = StepGuard::default();
+    let steps = (((BURST_PARTICLE_STEPS / c.n as f64) / 100.0).round() as u64).max(1) * 100;
     let burst = |p: &mut Prepared| {
-        p.sim.steps_unobserved(1, &guard);
+        std::thread::sleep(2 * SPIN);
+        timed(p, 1)?;
         timed(p, steps)
     };
+    let (mut rates_one, mut rates_many, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
     for round in 0..rounds {
         let (t_one, t_many) = if round % 2 == 0 {
             let t = burst(&mut one)?;
@@ -257,39 +286,54 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
             let t = burst(&mut many)?;
             (burst(&mut one)?, t)
         };
-        rates_one.push(steps as f64 * n / t_one);
-        rates_many.push(steps as f64 * n / t_many);
+        rates_one.push(rate(c.n, steps, t_one));
+        rates_many.push(rate(c.n, steps, t_many));
         speedup.push(t_one / t_many);
     }
     let (a, b) = (one.sim.world(), many.sim.world());
+    let bits = |v: &[DVec3]| -> Vec<[u64; 3]> {
+        v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
+    };
     Ok(Paired {
         n: c.n,
         nu: c.nu,
         threads: c.threads,
+        skin: many.scene.run.skin,
+        inner_skin: many.scene.run.inner_skin(),
         rounds,
         steps_per_burst: steps,
         one_thread: quantile(&mut rates_one, 0.5),
         many_threads: quantile(&mut rates_many, 0.5),
         speedup: [0.25, 0.5, 0.75].map(|q| quantile(&mut speedup, q)),
-        same_state: a.particles.position == b.particles.position
-            && a.particles.velocity == b.particles.velocity,
+        same_state: a.step == b.step
+            && bits(&a.particles.position) == bits(&b.particles.position)
+            && bits(&a.particles.velocity) == bits(&b.particles.velocity),
     })
 }
 
-/// The `q` quantile of `v` (the nearest rank; NaN when empty).
+/// Particle-steps per second of `steps` steps of `n` particles in `seconds`.
+fn rate(n: usize, steps: u64, seconds: f64) -> f64 {
+    steps as f64 * n as f64 / seconds
+}
+
+/// The `q` quantile of `v`, interpolated linearly between the two nearest
+/// of the sorted values (NaN when empty).
 fn quantile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        len => v[((len - 1) as f64 * q).round() as usize],
+    if v.is_empty() {
+        return f64::NAN;
     }
+    let at = (v.len() - 1) as f64 * q;
+    let (low, high) = (at.floor() as usize, at.ceil() as usize);
+    v[low] + (v[high] - v[low]) * (at - low as f64)
 }
 
 /// The header of the paired measurements' table.
 pub fn paired_header() -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>6} {:>6} {:>14} {:>14}   speed-up: median [quartiles], same state",
-        "N", "nu", "threads", "rounds", "steps", "1-thr p-s/s", "T-thr p-s/s"
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>6} {:>6} {:>14} {:>14}   speed-up: median [quartiles], \
+         same state",
+        "N", "nu", "threads", "skin", "inner", "rounds", "steps", "1-thr p-s/s", "T-thr p-s/s"
     )
 }
 
@@ -297,10 +341,13 @@ pub fn paired_header() -> String {
 pub fn paired_row(p: &Paired) -> String {
     let [low, mid, high] = p.speedup;
     format!(
-        "{:>7} {:>5} {:>7} {:>6} {:>6} {:>14.4e} {:>14.4e}   {mid:.3} [{low:.3}, {high:.3}], {}",
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>6} {:>6} {:>14.4e} {:>14.4e}   {mid:.3} [{low:.3}, \
+         {high:.3}], {}",
         p.n,
         p.nu,
         p.threads,
+        p.skin,
+        p.inner_skin,
         p.rounds,
         p.steps_per_burst,
         p.one_thread,
@@ -441,4 +488,20 @@ pub fn member_table(records: &[Record]) -> String {
         out += "\n";
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantile;
+
+    #[test]
+    fn quantiles_interpolate_between_the_sorted_values() {
+        let mut v = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(quantile(&mut v, 0.5), 2.5);
+        assert_eq!(quantile(&mut v, 0.0), 1.0);
+        assert_eq!(quantile(&mut v, 1.0), 4.0);
+        assert_eq!(quantile(&mut v, 0.25), 1.75);
+        assert_eq!(quantile(&mut [7.0], 0.75), 7.0);
+        assert!(quantile(&mut [], 0.5).is_nan());
+    }
 }

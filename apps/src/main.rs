@@ -108,7 +108,8 @@ enum Command {
         scene: bool,
         /// Time one thread against each other --threads count in turns, both
         /// from one warmed-up state in this process, and print the speed-ups
-        /// (no memory figures), instead of one child process per record.
+        /// (no memory figures), instead of one child process per record
+        /// (N >= 4096: below, a team is one thread).
         #[arg(long)]
         paired: bool,
         /// Rounds of --paired (one burst of each per round).

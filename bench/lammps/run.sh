@@ -21,17 +21,17 @@
 #   WAIT_MAX     ... but at most this many seconds            (default 120)
 #   LMP          LAMMPS executable (default: lmp, lmp_serial or lmp_stable on PATH;
 #                Debian's lammps is installed with apt-get if none is found)
-#   PAIRED_ROUNDS  rounds of `shearcell bench --paired` at N >= 4096 after the main runs: one
-#                thread against each other THREADS count in turns, in one process, so that
-#                both see the same host (default 30; 0 = skip)
+#   PAIRED_ROUNDS  rounds of `shearcell bench --paired` at the cube N >= 4096 of SIZES after
+#                the main runs: one thread against each THREADS count above 1 in turns, in
+#                one process, so that both see the same host (default 30; 0 = skip)
 #   SKIP_BUILD=1 do not run cargo build --release
 #   SHEARCELL    shearcell executable (default ${CARGO_TARGET_DIR:-<repo>/target}/release/shearcell)
 #   SHEARCELL_ARGS  extra arguments for `shearcell bench`
 #
 # Output: a table on stdout, DIR/results.csv (medians, one row per (N, nu, threads), with
 # each code's speed-up over its own one-thread rate) and DIR/runs.csv (every run of both
-# codes) and, with PAIRED_ROUNDS > 0, DIR/paired.csv (shearcell's paired speed-ups). DIR defaults
-# to this script's folder.
+# codes) and, with PAIRED_ROUNDS > 0, a second table and DIR/paired.csv (shearcell's paired
+# speed-ups; its JSON and log in DIR/work). DIR defaults to this script's folder.
 set -euo pipefail
 
 # shellcheck source=../args.sh
@@ -254,6 +254,20 @@ def wait_idle(threshold, max_wait):
         idle = cpu_idle()
     print(f"{idle:.2f} {time.time() - start:.0f}")
 
+def paired(json_path, csv_path):
+    """The records of `shearcell bench --paired --json` as CSV."""
+    import csv
+    rows = json.load(open(json_path))["paired"]
+    with open(csv_path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["n", "nu", "threads", "skin", "inner_skin", "rounds", "steps_per_burst",
+                    "one_thread_psps", "many_threads_psps", "speedup_q1", "speedup_median",
+                    "speedup_q3", "same_state"])
+        for p in rows:
+            w.writerow([p["n"], p["nu"], p["threads"], p["skin"], p["inner_skin"], p["rounds"],
+                        p["steps_per_burst"], f'{p["one_thread"]:.6g}', f'{p["many_threads"]:.6g}',
+                        *(f"{x:.4f}" for x in p["speedup"]), p["same_state"]])
+
 if __name__ == "__main__":
     what = sys.argv[1]
     if what == "wait_idle":
@@ -266,6 +280,8 @@ if __name__ == "__main__":
         shearcell(sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
     elif what == "summarise":
         summarise(sys.argv[2], sys.argv[3], sys.argv[4] if len(sys.argv) > 4 else "")
+    elif what == "paired":
+        paired(sys.argv[2], sys.argv[3])
 PYEOF
 
 cube_root() { # exact integer cube root, or fail
@@ -390,30 +406,35 @@ echo "results: $OUT/results.csv   every run: $RUNS"
 # compare the host as much as the code. `shearcell bench --paired` takes turns at bursts
 # of one and of T threads from one state, the order swapped every round.
 PAIRED_ROUNDS="${PAIRED_ROUNDS:-30}"
-PAIRED_SIZES="$(for n in $SIZES; do [ "$n" -ge 4096 ] && printf '%s,' "$n"; done)"
-if [ "$HAVE_SC" = 1 ] && [ "$PAIRED_ROUNDS" -gt 0 ] && [ -n "$PAIRED_SIZES" ] \
-        && [ -n "$(for th in $THREADS; do [ "$th" -gt 1 ] && echo "$th"; done)" ]; then
-    echo
-    echo "shearcell, one thread against T threads in turns ($PAIRED_ROUNDS rounds per row):"
-    settle
-    json="$WORK/paired.json"
-    if "$SHEARCELL" bench --paired --rounds "$PAIRED_ROUNDS" --n "${PAIRED_SIZES%,}" \
-            --nu "$(tr -s ' ' ',' <<< "$NUS")" --threads "$(tr -s ' ' ',' <<< "$THREADS")" \
-            "${SC_EXTRA[@]}" --json "$json" 2> "$WORK/paired.err"; then
-        python3 - "$json" "$OUT/paired.csv" <<'PYEOF'
-import csv, json, sys
-rows = json.load(open(sys.argv[1]))["paired"]
-with open(sys.argv[2], "w", newline="") as f:
-    w = csv.writer(f)
-    w.writerow(["n", "nu", "threads", "rounds", "steps_per_burst", "one_thread_psps",
-                "many_threads_psps", "speedup_q1", "speedup_median", "speedup_q3", "same_state"])
-    for p in rows:
-        w.writerow([p["n"], p["nu"], p["threads"], p["rounds"], p["steps_per_burst"],
-                    f'{p["one_thread"]:.6g}', f'{p["many_threads"]:.6g}',
-                    *(f"{x:.4f}" for x in p["speedup"]), p["same_state"]])
-PYEOF
-        echo "paired: $OUT/paired.csv"
+rm -f "$OUT/paired.csv"
+paired_sizes=() paired_nus=() paired_threads=()
+for n in $SIZES; do
+    if [ "$n" -ge 4096 ] && cube_root "$n" >/dev/null; then paired_sizes+=("$n"); fi
+done
+for nu in $NUS; do
+    if python3 -c "import math,sys; sys.exit(0 if float(sys.argv[1]) < math.pi/6 else 1)" "$nu"; then
+        paired_nus+=("$nu")
+    fi
+done
+for th in $THREADS; do
+    if [ "$th" -gt 1 ]; then paired_threads+=("$th"); fi
+done
+commas() { local IFS=,; echo "$*"; }
+if [ "$HAVE_SC" = 1 ] && [ "$PAIRED_ROUNDS" -gt 0 ]; then
+    if [ ${#paired_sizes[@]} -eq 0 ] || [ ${#paired_nus[@]} -eq 0 ] || [ ${#paired_threads[@]} -eq 0 ]; then
+        log "no paired timing: it needs a cube N >= 4096 in SIZES and a count above 1 in THREADS"
     else
-        log "shearcell bench --paired failed: see $WORK/paired.err"
+        echo
+        echo "shearcell, one thread against T threads in turns ($PAIRED_ROUNDS rounds per row):"
+        settle
+        json="$WORK/paired.json"
+        if "$SHEARCELL" bench --paired --rounds "$PAIRED_ROUNDS" --n "$(commas "${paired_sizes[@]}")" \
+                --nu "$(commas "${paired_nus[@]}")" --threads "$(commas "${paired_threads[@]}")" \
+                "${SC_EXTRA[@]}" --json "$json" 2> "$WORK/paired.err"; then
+            python3 "$PY" paired "$json" "$OUT/paired.csv"
+            echo "paired: $OUT/paired.csv"
+        else
+            log "shearcell bench --paired failed: see $WORK/paired.err"
+        fi
     fi
 fi
