@@ -27,7 +27,7 @@ enum Command {
     Run {
         /// Scene file (TOML); the embedded default when absent.
         scene: Option<PathBuf>,
-        /// Output folder (default: out/<scene-name>/).
+        /// Output folder (default: out/NAME/, NAME the scene's name).
         #[arg(long)]
         out: Option<PathBuf>,
         /// No progress bar.
@@ -56,7 +56,7 @@ enum Command {
     Sweep {
         /// Sweep file (TOML): a base scene and the axes to vary.
         file: PathBuf,
-        /// Output folder (default: out/<sweep-name>/).
+        /// Output folder (default: out/NAME/, NAME the sweep's name).
         #[arg(long)]
         out: Option<PathBuf>,
         /// State points run at once (default: one per core).
