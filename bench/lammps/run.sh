@@ -287,6 +287,9 @@ PYEOF
 cube_root() { # exact integer cube root, or fail
     python3 -c "import sys; n=int(sys.argv[1]); c=round(n**(1/3)); print(c) if c**3==n else sys.exit(1)" "$1"
 }
+nu_fits() { # a solids fraction that a simple cubic lattice of unit spheres holds (nu < pi/6)
+    python3 -c "import math,sys; sys.exit(0 if float(sys.argv[1]) < math.pi/6 else 1)" "$1"
+}
 steps_for() {
     if [ -n "${STEPS:-}" ]; then echo "$STEPS"; return; fi
     python3 -c "import sys; n=int(sys.argv[1]); w=float(sys.argv[2] if n<8000 else sys.argv[3]); print(max(1000, int(round(w/n, -2))))" "$1" "$WORK_SMALL" "$WORK_LARGE"
@@ -369,7 +372,7 @@ log "load now: $(cut -d' ' -f1-3 /proc/loadavg) (other work on the 2 cores slows
 for n in $SIZES; do
     nc="$(cube_root "$n")" || { log "N=$n is not a cube (sc lattice n^3): skipped"; continue; }
     for nu in $NUS; do
-        if ! python3 -c "import math,sys; sys.exit(0 if float(sys.argv[1]) < math.pi/6 else 1)" "$nu"; then
+        if ! nu_fits "$nu"; then
             log "nu=$nu does not fit a simple cubic lattice of unit spheres (nu < pi/6): skipped"; continue
         fi
         # One untimed LAMMPS warm-up from the lattice per (N, nu), shared by its timed runs.
@@ -412,7 +415,7 @@ for n in $SIZES; do
     if [ "$n" -ge 4096 ] && cube_root "$n" >/dev/null; then paired_sizes+=("$n"); fi
 done
 for nu in $NUS; do
-    if python3 -c "import math,sys; sys.exit(0 if float(sys.argv[1]) < math.pi/6 else 1)" "$nu"; then
+    if nu_fits "$nu"; then
         paired_nus+=("$nu")
     fi
 done
