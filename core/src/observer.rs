@@ -7,7 +7,9 @@
 use crate::cell::LeesEdwardsCell;
 use crate::forces::PairTotals;
 use crate::particles::Particles;
+use glam::DMat3;
 use serde::{Deserialize, Serialize};
+use std::cell::OnceCell;
 use std::collections::BTreeMap;
 use std::fmt::Debug;
 use std::path::PathBuf;
@@ -31,6 +33,28 @@ pub struct Sample<'a> {
     pub dissipated: f64,
     /// Contacts begun since the start of the run.
     pub collisions: u64,
+    /// The kinetic tensor, once [`kinetic_tensor`](Self::kinetic_tensor) has
+    /// computed it (build a sample with an empty cell, `OnceCell::new()`).
+    pub kinetic: OnceCell<DMat3>,
+}
+
+impl Sample<'_> {
+    /// The kinetic tensor `K = sum_i m_i c_i c_i` (mass times velocity
+    /// squared; not divided by the volume), `c_i = v_i - shear_rate y_i e_x`
+    /// the peculiar velocity. One pass over the particles per sample, kept
+    /// for every observer that asks (the stress, energy and thermo observers
+    /// each need it).
+    pub fn kinetic_tensor(&self) -> DMat3 {
+        *self.kinetic.get_or_init(|| {
+            let p = self.particles;
+            let mut k = DMat3::ZERO;
+            for ((r, v), m) in p.position.iter().zip(&p.velocity).zip(&p.mass) {
+                let c = self.cell.peculiar(*r, *v);
+                k += DMat3::from_cols(c * (m * c.x), c * (m * c.y), c * (m * c.z));
+            }
+            k
+        })
+    }
 }
 
 /// A mean with its standard error.
@@ -187,5 +211,44 @@ pub trait ObserverSpec: Debug + Send + Sync {
     /// the command line then draws no progress bar, which would garble it.
     fn prints(&self) -> bool {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+
+    #[test]
+    fn the_kinetic_tensor_sums_mass_times_peculiar_velocities_and_is_kept() {
+        // Shear rate 2: at height y the flow is (2 y, 0, 0). Sphere 0 moves
+        // with the flow (no peculiar velocity); sphere 1 (mass 3) has c =
+        // (1, -2, 0) on top of it.
+        let cell = LeesEdwardsCell::new(DVec3::splat(10.0), 2.0);
+        let mut p = Particles::uniform(2, 1.0, 1.0);
+        p.mass[1] = 3.0;
+        p.position = vec![DVec3::new(1.0, 4.0, 2.0), DVec3::new(5.0, 1.5, 7.0)];
+        p.velocity = vec![DVec3::new(8.0, 0.0, 0.0), DVec3::new(4.0, -2.0, 0.0)];
+        let pairs = PairTotals::default();
+        let s = Sample {
+            step: 0,
+            time: 0.0,
+            wall_seconds: 0.0,
+            cell: &cell,
+            particles: &p,
+            pairs: &pairs,
+            dissipated: 0.0,
+            collisions: 0,
+            kinetic: OnceCell::new(),
+        };
+        let k = s.kinetic_tensor();
+        // Row a, column b: col(b)[a]. K = 3 (1, -2, 0)(1, -2, 0).
+        let expected = [[3.0, -6.0, 0.0], [-6.0, 12.0, 0.0], [0.0, 0.0, 0.0]];
+        for (a, row) in expected.iter().enumerate() {
+            for (b, &e) in row.iter().enumerate() {
+                assert_eq!(k.col(b)[a], e, "K[{a}][{b}]");
+            }
+        }
+        assert_eq!(s.kinetic.get(), Some(&k), "kept for the next observer");
     }
 }

@@ -377,6 +377,7 @@ mod tests {
             pairs: &pairs,
             dissipated: 0.0,
             collisions: 0,
+            kinetic: Default::default(),
         };
         let mut out = Vec::new();
         writer(&mut out, &s, &TiltedCell::of(cell)).unwrap();

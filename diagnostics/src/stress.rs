@@ -45,21 +45,10 @@ pub struct StressObserver {
     columns: Columns,
 }
 
-/// Kinetic tensor `sum m c c` of a sample (not divided by the volume).
-pub fn kinetic_tensor(s: &Sample<'_>) -> DMat3 {
-    let p = s.particles;
-    let mut k = DMat3::ZERO;
-    for ((r, v), m) in p.position.iter().zip(&p.velocity).zip(&p.mass) {
-        let c = s.cell.peculiar(*r, *v);
-        k += DMat3::from_cols(c * (m * c.x), c * (m * c.y), c * (m * c.z));
-    }
-    k
-}
-
 /// The shear component `p_xy` of the whole stress tensor of a sample, and its
 /// peculiar kinetic energy `sum (1/2) m c^2`.
 pub fn shear_stress_and_kinetic_energy(s: &Sample<'_>, volume: f64) -> (f64, f64) {
-    let k = kinetic_tensor(s);
+    let k = s.kinetic_tensor();
     // Row x, column y: column y's x element.
     let p_xy = (k.y_axis.x + s.pairs.virial.y_axis.x) / volume;
     (p_xy, 0.5 * (k.x_axis.x + k.y_axis.y + k.z_axis.z))
@@ -87,7 +76,7 @@ impl Observer for StressObserver {
 
     fn observe(&mut self, s: &Sample<'_>) {
         let inv_v = 1.0 / self.ctx.volume;
-        let kinetic = kinetic_tensor(s) * inv_v;
+        let kinetic = s.kinetic_tensor() * inv_v;
         let collisional = s.pairs.virial * inv_v;
         let mut row = vec![s.time, s.wall_seconds];
         row.extend(row_major(kinetic));

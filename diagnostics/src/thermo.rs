@@ -21,7 +21,6 @@
 //! | `contacts` | `Contacts` | pairs with a non-zero force |
 
 use crate::record::Columns;
-use crate::stress::kinetic_tensor;
 use serde::{Deserialize, Serialize};
 use shearcell_core::observer::{Observer, ObserverContext, ObserverSpec, Report, Sample};
 
@@ -146,7 +145,7 @@ impl Observer for Thermo {
 
     fn observe(&mut self, s: &Sample<'_>) {
         let n = self.ctx.particles as f64;
-        let kinetic = kinetic_tensor(s);
+        let kinetic = s.kinetic_tensor();
         let twice_ke = kinetic.x_axis.x + kinetic.y_axis.y + kinetic.z_axis.z;
         let stress = (kinetic + s.pairs.virial) * (1.0 / (self.ctx.volume * self.stress_unit));
         let mut row = vec![

@@ -272,6 +272,7 @@ mod tests {
                 pairs: &pairs,
                 dissipated: 0.0,
                 collisions: 0,
+                kinetic: Default::default(),
             };
             if k == 0 {
                 obs.begin(&sample);
