@@ -746,7 +746,7 @@ mod tests {
     fn a_stretch_of_fused_steps_gives_the_bits_of_steps_taken_one_by_one() {
         // Many steps in one call on a team, against one call per step on the
         // caller alone; the inner list goes stale many times on the way (each
-        // ending a job and rebuilt in between). Thirteen members for five
+        // ending a job and rebuilt in between). Thirteen members for eight
         // chunks leave the last ones none.
         for (members, steps) in [(3, 300), (13, 30)] {
             let mut fused = dense_sheared_large(members);
@@ -772,9 +772,10 @@ mod tests {
 
     #[test]
     fn uneven_blocks_of_chunks_give_the_bits_of_one_thread() {
-        // 4913 spheres in five chunks, the members' bounds set by hand (the
-        // balance may move them further on the way).
-        for bounds in [vec![0, 1, 5], vec![0, 4, 5], vec![0, 1, 2, 5]] {
+        // 4913 spheres in eight chunks (615 rows, the last 608), the members'
+        // bounds set by hand (the balance may move them further on the way).
+        assert_eq!(crate::forces::chunk_len(4913), 615);
+        for bounds in [vec![0, 1, 8], vec![0, 7, 8], vec![0, 1, 3, 8]] {
             let mut fused = dense_sheared_large(1);
             fused.team = Team::with_bounds(bounds.clone());
             let mut single = dense_sheared_large(1);

@@ -45,13 +45,30 @@ impl PairTotals {
     }
 }
 
-/// Particles per chunk of the pair loop. It does not depend on the number of
-/// threads, so neither do the sums: a run gives the same bits on 1 or 2 threads.
+/// Most particles in a chunk of the pair loop (see [`chunk_len`]).
 pub const CHUNK: usize = 1024;
 
 /// Fewest particles for which the per-particle passes (integration, list
 /// building) run in parallel.
 pub const PARALLEL_MIN: usize = 4 * CHUNK;
+
+/// Particles per chunk of the passes over `n` particles. It depends on `n`
+/// alone, not on the number of threads, so neither do the sums: a run gives
+/// the same bits on 1 or 2 threads.
+///
+/// Below [`PARALLEL_MIN`] it is [`CHUNK`] (up to 1024 particles are one
+/// chunk). From there on it cuts `n` into a multiple of four chunks of at
+/// most [`CHUNK`], all of one length but the last, which is shorter by less
+/// than the number of chunks: so the blocks of a team of two or four differ
+/// by a few rows. (At 8000 particles: 8 chunks of 1000. Chunks of 1024 gave
+/// 7 and one of 832, and the caller's block was 4096 rows against the
+/// helper's 3904: the helper waited about 1 us per step.)
+pub fn chunk_len(n: usize) -> usize {
+    if n < PARALLEL_MIN {
+        return CHUNK;
+    }
+    n.div_ceil(4 * n.div_ceil(4 * CHUNK))
+}
 
 /// What a chunk of the pair loop leaves for the others: its sums, and its
 /// reactions on other chunks' particles.
@@ -81,7 +98,7 @@ impl PairScratch {
     /// their room from pass to pass).
     pub fn records(&mut self, n: usize) -> &mut [ChunkOut] {
         self.chunks
-            .resize_with(n.div_ceil(CHUNK), ChunkOut::default);
+            .resize_with(n.div_ceil(chunk_len(n)), ChunkOut::default);
         &mut self.chunks
     }
 }
@@ -111,7 +128,7 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     let n = position.len();
     let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
     team.run_cycles(
-        ([position, velocity], CHUNK),
+        ([position, velocity], chunk_len(n)),
         scratch.records(n),
         1,
         Cycle {
@@ -166,8 +183,8 @@ pub struct Own<'a, H> {
 
 /// The pair loop over a team, once or once per step of a fused run.
 ///
-/// Rows of the half list are processed in fixed chunks of [`CHUNK`]
-/// particles, each member taking its block of chunks (see
+/// Rows of the half list are processed in fixed chunks of particles
+/// ([`chunk_len`]), each member taking its block of chunks (see
 /// [`Team::chunks_of`]). Inside a chunk, the reaction on a partner in the same
 /// chunk is added at once; a reaction on another chunk's particle is spilled
 /// into the chunk's [`ChunkOut`], and added once all chunks are done, in
@@ -197,7 +214,7 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
     ) -> Self {
         let n = columns.force.len();
         let blocks: Vec<_> = (0..team.members())
-            .map(|rank| team.chunks_of(rank, n, CHUNK))
+            .map(|rank| team.chunks_of(rank, n, chunk_len(n)))
             .collect();
         let (mut force, mut history) = (columns.force, history);
         let own = blocks
@@ -290,10 +307,11 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
     }
 }
 
-/// The particles of `chunks` (of [`CHUNK`] rows), of `n` in all: none, at
+/// The particles of `chunks` (of [`chunk_len`] rows), of `n` in all: none, at
 /// the end, for a member with no chunk (more members than chunks).
 fn rows_of(chunks: Range<usize>, n: usize) -> Range<usize> {
-    (chunks.start * CHUNK).min(n)..(chunks.end * CHUNK).min(n)
+    let len = chunk_len(n);
+    (chunks.start * len).min(n)..(chunks.end * len).min(n)
 }
 
 /// The sums of a pass, chunk by chunk in chunk order.
@@ -405,4 +423,38 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
         }
     }
     totals
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::team::block_of_rows;
+
+    #[test]
+    fn chunks_cut_large_counts_into_fours_of_equal_length() {
+        assert_eq!(chunk_len(125), CHUNK);
+        assert_eq!(chunk_len(PARALLEL_MIN - 1), CHUNK);
+        assert_eq!(chunk_len(4096), 1024);
+        assert_eq!(chunk_len(8000), 1000);
+        assert_eq!(chunk_len(64000), 1000);
+        for n in [4096, 4913, 8000, 10_007, 64000, 1_000_000] {
+            let len = chunk_len(n);
+            let chunks = n.div_ceil(len);
+            assert!(len <= CHUNK, "{n}");
+            assert_eq!(chunks % 4, 0, "{n}: {chunks} chunks");
+            assert!(
+                chunks * len - n < chunks,
+                "{n}: the last chunk is too short"
+            );
+            // The blocks of two or four members differ by fewer rows than
+            // there are chunks.
+            for m in [2, 4] {
+                let rows: Vec<usize> = (0..m)
+                    .map(|r| rows_of(block_of_rows(r, m, n, len), n).len())
+                    .collect();
+                let spread = rows.iter().max().unwrap() - rows.iter().min().unwrap();
+                assert!(spread < chunks, "{n} on {m}: {rows:?}");
+            }
+        }
+    }
 }

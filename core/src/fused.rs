@@ -19,7 +19,7 @@
 //! threads.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{CHUNK, ChunkOut, Columns, ForcePass, PairScratch, PairTotals, totals};
+use crate::forces::{ChunkOut, Columns, ForcePass, PairScratch, PairTotals, chunk_len, totals};
 use crate::integrate::{self, Moved};
 use crate::law::ContactLaw;
 use crate::neighbour::VerletList;
@@ -188,7 +188,7 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
         }
     };
     team.run_cycles(
-        ([position, velocity, displacement], CHUNK),
+        ([position, velocity, displacement], chunk_len(n)),
         scratch.records(n),
         plan.steps,
         Cycle {

@@ -3,13 +3,13 @@
 //! `r += v dt` (with the Lees-Edwards wrap), so that a step reads and writes
 //! the columns in two passes, not three.
 //!
-//! The kick runs over fixed chunks of [`CHUNK`] particles, spread over a
+//! The kick runs over fixed chunks ([`chunk_len`]) of particles, spread over a
 //! [`Team`] when it has helpers; the kick-drift runs on each member's rows
 //! inside the steps' team job ([`fused`](crate::fused)). The per-particle
 //! arithmetic does not depend on the chunking, so neither do the results.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::CHUNK;
+use crate::forces::chunk_len;
 use crate::particles::Particles;
 use crate::prefetch;
 use crate::team::Team;
@@ -48,10 +48,11 @@ fn larger(a: f64, b: f64) -> f64 {
 /// Half kick: `v_i += f_i h / m_i` for every particle.
 pub fn kick(p: &mut Particles, h: f64, team: &mut Team) {
     let rows = |(v, (f, m)): (&mut [DVec3], (&[DVec3], &[f64]))| kick_rows(v, f, m, h);
+    let chunk = chunk_len(p.len());
     let items = p
         .velocity
-        .chunks_mut(CHUNK)
-        .zip(p.force.chunks(CHUNK).zip(p.mass.chunks(CHUNK)))
+        .chunks_mut(chunk)
+        .zip(p.force.chunks(chunk).zip(p.mass.chunks(chunk)))
         .collect();
     team.map(items, rows);
 }

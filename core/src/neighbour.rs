@@ -14,12 +14,12 @@
 //! grid search finds them. Per-pair contact history lives in a plain vector
 //! parallel to `partner` and is carried over on a rebuild by looking each new
 //! partner up in the old row (rows hold a handful of partners), so no hash map
-//! is touched on the hot path. Rows are built in fixed chunks of [`CHUNK`]
-//! particles, spread over the team when it has helpers; the list does not depend on
+//! is touched on the hot path. Rows are built in fixed chunks of particles
+//! ([`chunk_len`]), spread over the team when it has helpers; the list does not depend on
 //! the number of threads.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::CHUNK;
+use crate::forces::chunk_len;
 use crate::team::Team;
 use glam::DVec3;
 
@@ -444,8 +444,9 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
     /// Every row, in fixed chunks (spread over the team when there are many).
     fn all_rows(&self, from: &Candidates<'_>, team: &mut Team) -> Vec<Rows<H>> {
         let n = self.position.len();
-        team.map((0..n.div_ceil(CHUNK)).collect(), |c| {
-            self.rows(c * CHUNK..((c + 1) * CHUNK).min(n), from)
+        let chunk = chunk_len(n);
+        team.map((0..n.div_ceil(chunk)).collect(), |c| {
+            self.rows(c * chunk..((c + 1) * chunk).min(n), from)
         })
     }
 
