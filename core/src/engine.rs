@@ -747,7 +747,7 @@ mod tests {
         // Many steps in one call on a team, against one call per step on the
         // caller alone; the inner list goes stale many times on the way (each
         // ending a job and rebuilt in between). Thirteen members for eight
-        // chunks leave the last ones none.
+        // chunks leave some with none.
         for (members, steps) in [(3, 300), (13, 30)] {
             let mut fused = dense_sheared_large(members);
             let mut single = dense_sheared_large(1);
@@ -774,8 +774,14 @@ mod tests {
     fn uneven_blocks_of_chunks_give_the_bits_of_one_thread() {
         // 4913 spheres in eight chunks (615 rows, the last 608), the members'
         // bounds set by hand (the balance may move them further on the way).
-        assert_eq!(crate::forces::chunk_len(4913), 615);
-        for bounds in [vec![0, 1, 8], vec![0, 7, 8], vec![0, 1, 3, 8]] {
+        assert_eq!(4913usize.div_ceil(crate::forces::chunk_len(4913)), 8);
+        // The last: a member with no chunk, at the end.
+        for bounds in [
+            vec![0, 1, 8],
+            vec![0, 7, 8],
+            vec![0, 1, 3, 8],
+            vec![0, 8, 8],
+        ] {
             let mut fused = dense_sheared_large(1);
             fused.team = Team::with_bounds(bounds.clone());
             let mut single = dense_sheared_large(1);

@@ -45,7 +45,7 @@ impl PairTotals {
     }
 }
 
-/// Most particles in a chunk of the pair loop (see [`chunk_len`]).
+/// Most particles in a chunk of a pass (see [`chunk_len`]).
 pub const CHUNK: usize = 1024;
 
 /// Fewest particles for which the per-particle passes (integration, list
@@ -62,7 +62,10 @@ pub const PARALLEL_MIN: usize = 4 * CHUNK;
 /// than the number of chunks: so the blocks of a team of two or four differ
 /// by a few rows. (At 8000 particles: 8 chunks of 1000. Chunks of 1024 gave
 /// 7 and one of 832, and the caller's block was 4096 rows against the
-/// helper's 3904: the helper waited about 1 us per step.)
+/// helper's 3904: the helper waited about 1 us per step.) That holds up to
+/// 1 044 480 particles; beyond, the last chunk can come out so short that
+/// there are up to three chunks fewer than the multiple of four, and the
+/// blocks differ by a chunk: a thousandth of a block.
 pub fn chunk_len(n: usize) -> usize {
     if n < PARALLEL_MIN {
         return CHUNK;
@@ -94,11 +97,10 @@ pub struct PairScratch {
 }
 
 impl PairScratch {
-    /// The records of a pass over `n` particles (their spill lists keep
+    /// The records of a pass of this many chunks (their spill lists keep
     /// their room from pass to pass).
-    pub fn records(&mut self, n: usize) -> &mut [ChunkOut] {
-        self.chunks
-            .resize_with(n.div_ceil(chunk_len(n)), ChunkOut::default);
+    pub fn records(&mut self, chunks: usize) -> &mut [ChunkOut] {
+        self.chunks.resize_with(chunks, ChunkOut::default);
         &mut self.chunks
     }
 }
@@ -125,11 +127,10 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> PairTotals {
     let (position, velocity, columns) = Columns::split(particles);
-    let n = position.len();
     let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
     team.run_cycles(
-        ([position, velocity], chunk_len(n)),
-        scratch.records(n),
+        ([position, velocity], pass.chunk_len()),
+        scratch.records(pass.chunk_count()),
         1,
         Cycle {
             own: None,
@@ -199,7 +200,9 @@ pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
     own: Vec<Mutex<Own<'a, L::History>>>,
     /// Each member's block of chunks ([`Team::chunks_of`]).
     blocks: Vec<Range<usize>>,
+    /// Particles in all, and per chunk ([`chunk_len`]).
     n: usize,
+    len: usize,
 }
 
 impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
@@ -213,14 +216,15 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         team: &Team,
     ) -> Self {
         let n = columns.force.len();
+        let len = chunk_len(n);
         let blocks: Vec<_> = (0..team.members())
-            .map(|rank| team.chunks_of(rank, n, chunk_len(n)))
+            .map(|rank| team.chunks_of(rank, n, len))
             .collect();
         let (mut force, mut history) = (columns.force, history);
         let own = blocks
             .iter()
             .map(|b| {
-                let rows = rows_of(b.clone(), n);
+                let rows = rows_of(b.clone(), n, len);
                 let pairs = (list.start[rows.end] - list.start[rows.start]) as usize;
                 let (f, f_rest) = std::mem::take(&mut force).split_at_mut(rows.len());
                 let (h, h_rest) = std::mem::take(&mut history).split_at_mut(pairs);
@@ -242,7 +246,18 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
             own,
             blocks,
             n,
+            len,
         }
+    }
+
+    /// Particles per chunk of the pass ([`chunk_len`]).
+    pub fn chunk_len(&self) -> usize {
+        self.len
+    }
+
+    /// Chunks of the pass: one record each.
+    pub fn chunk_count(&self) -> usize {
+        self.n.div_ceil(self.len)
     }
 
     /// The chunks of member `rank`, in order.
@@ -252,7 +267,7 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
 
     /// The particles of member `rank`'s chunks.
     pub fn rows_of(&self, rank: usize) -> Range<usize> {
-        rows_of(self.chunks(rank), self.n)
+        rows_of(self.chunks(rank), self.n, self.len)
     }
 
     /// Member `rank`'s forces as they stand (before a pass: the last
@@ -275,8 +290,9 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         let first_pair = start[first_row];
         let mut own = self.own(rank);
         let Own { force, history } = &mut *own;
+        debug_assert_eq!(mine.len(), self.blocks[rank].len(), "a record per chunk");
         for (c, out) in self.chunks(rank).zip(mine) {
-            let rows = rows_of(c..c + 1, self.n);
+            let rows = rows_of(c..c + 1, self.n, self.len);
             let pairs = start[rows.start] - first_pair..start[rows.end] - first_pair;
             let f = &mut force[rows.start - first_row..rows.end - first_row];
             let h = &mut history[pairs.start as usize..pairs.end as usize];
@@ -307,10 +323,9 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
     }
 }
 
-/// The particles of `chunks` (of [`chunk_len`] rows), of `n` in all: none, at
-/// the end, for a member with no chunk (more members than chunks).
-fn rows_of(chunks: Range<usize>, n: usize) -> Range<usize> {
-    let len = chunk_len(n);
+/// The particles of `chunks` (of `len` rows), of `n` in all: an empty range
+/// for a member with no chunk (more members than chunks).
+fn rows_of(chunks: Range<usize>, n: usize, len: usize) -> Range<usize> {
     (chunks.start * len).min(n)..(chunks.end * len).min(n)
 }
 
@@ -437,7 +452,7 @@ mod tests {
         assert_eq!(chunk_len(4096), 1024);
         assert_eq!(chunk_len(8000), 1000);
         assert_eq!(chunk_len(64000), 1000);
-        for n in [4096, 4913, 8000, 10_007, 64000, 1_000_000] {
+        for n in [4096, 4913, 8000, 10_007, 64000, 1_000_000, 1_044_480] {
             let len = chunk_len(n);
             let chunks = n.div_ceil(len);
             assert!(len <= CHUNK, "{n}");
@@ -450,7 +465,7 @@ mod tests {
             // there are chunks.
             for m in [2, 4] {
                 let rows: Vec<usize> = (0..m)
-                    .map(|r| rows_of(block_of_rows(r, m, n, len), n).len())
+                    .map(|r| rows_of(block_of_rows(r, m, n, len), n, len).len())
                     .collect();
                 let spread = rows.iter().max().unwrap() - rows.iter().min().unwrap();
                 assert!(spread < chunks, "{n} on {m}: {rows:?}");

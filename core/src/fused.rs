@@ -19,7 +19,7 @@
 //! threads.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{ChunkOut, Columns, ForcePass, PairScratch, PairTotals, chunk_len, totals};
+use crate::forces::{ChunkOut, Columns, ForcePass, PairScratch, PairTotals, totals};
 use crate::integrate::{self, Moved};
 use crate::law::ContactLaw;
 use crate::neighbour::VerletList;
@@ -102,7 +102,7 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> Stepped {
     let (position, velocity, columns) = Columns::split(particles);
-    let (n, mass, dt) = (position.len(), columns.mass, plan.dt);
+    let (mass, dt) = (columns.mass, plan.dt);
     let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
     let members = team.members();
     let start = Clock {
@@ -188,8 +188,8 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
         }
     };
     team.run_cycles(
-        ([position, velocity, displacement], chunk_len(n)),
-        scratch.records(n),
+        ([position, velocity, displacement], pass.chunk_len()),
+        scratch.records(pass.chunk_count()),
         plan.steps,
         Cycle {
             own: Some(&own),

@@ -15,8 +15,8 @@
 //! parallel to `partner` and is carried over on a rebuild by looking each new
 //! partner up in the old row (rows hold a handful of partners), so no hash map
 //! is touched on the hot path. Rows are built in fixed chunks of particles
-//! ([`chunk_len`]), spread over the team when it has helpers; the list does not depend on
-//! the number of threads.
+//! ([`chunk_len`]), spread over the team when it has helpers; the list does
+//! not depend on the number of threads.
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::chunk_len;

@@ -34,7 +34,7 @@ pub struct Sample<'a> {
     /// Contacts begun since the start of the run.
     pub collisions: u64,
     /// The kinetic tensor, once [`kinetic_tensor`](Self::kinetic_tensor) has
-    /// computed it (build a sample with an empty cell, `OnceCell::new()`).
+    /// computed it (build a sample with it empty: `Default::default()`).
     pub kinetic: OnceCell<DMat3>,
 }
 
@@ -42,8 +42,8 @@ impl Sample<'_> {
     /// The kinetic tensor `K = sum_i m_i c_i c_i` (mass times velocity
     /// squared; not divided by the volume), `c_i = v_i - shear_rate y_i e_x`
     /// the peculiar velocity. One pass over the particles per sample, kept
-    /// for every observer that asks (the stress, energy and thermo observers
-    /// each need it).
+    /// for every observer that asks (the stress, energy, thermo and balance
+    /// observers each need it).
     pub fn kinetic_tensor(&self) -> DMat3 {
         *self.kinetic.get_or_init(|| {
             let p = self.particles;
@@ -239,7 +239,7 @@ mod tests {
             pairs: &pairs,
             dissipated: 0.0,
             collisions: 0,
-            kinetic: OnceCell::new(),
+            kinetic: Default::default(),
         };
         let k = s.kinetic_tensor();
         // Row a, column b: col(b)[a]. K = 3 (1, -2, 0)(1, -2, 0).

@@ -612,9 +612,11 @@ pub fn block(rank: usize, m: usize, n: usize) -> Range<usize> {
 /// of `m` takes when `len` rows are shared out: chunk `c` goes to the member
 /// whose share of the rows, `[r len / m, (r + 1) len / m)`, holds the
 /// chunk's middle. Contiguous blocks, as even in rows as whole chunks allow:
-/// 64000 rows in chunks of 1024 go 31 + 32 (31744 and 32256 rows), where
-/// [`block`] over the 63 chunks gives 32 + 31 (32768 and 31232 rows, and the
-/// second member waited for the first at every barrier).
+/// 64000 rows in chunks of 1024 (the engine's chunks before
+/// [`chunk_len`](crate::forces::chunk_len) made them equal) go 31 + 32
+/// (31744 and 32256 rows), where [`block`] over the 63 chunks gives 32 + 31
+/// (32768 and 31232 rows, and the second member waited for the first at
+/// every barrier).
 pub fn block_of_rows(rank: usize, m: usize, len: usize, unit: usize) -> Range<usize> {
     let chunks = len.div_ceil(unit);
     // The first chunk whose middle is at or past member r's share (none, for
