@@ -834,11 +834,12 @@ mod tests {
                     (false, true) => (90.0, 30.0),
                     (false, false) => (0.0, 90.0),
                 };
-                // A member may start late or be held up on a busy machine by
-                // some ms; any of the sleeps counted on the wrong side is 30.
+                // A member may start late or be held up on a busy machine (16
+                // ms seen, three members on two cores beside the other tests);
+                // any of the sleeps counted on the wrong side is 30.
                 let (work, wait) = (ms(t.working), ms(t.waiting));
                 assert!(
-                    (work - expect.0).abs() < 12.0 && (wait - expect.1).abs() < 12.0,
+                    (work - expect.0).abs() < 20.0 && (wait - expect.1).abs() < 20.0,
                     "{members} members, rank {rank}: working {work} ms, waiting {wait} ms, \
                      expected {expect:?}"
                 );
@@ -851,7 +852,7 @@ mod tests {
                 };
                 let got = [ms(t.at_barriers[0]), ms(t.at_barriers[1])];
                 assert!(
-                    got.iter().zip(at).all(|(g, a)| (g - a).abs() < 12.0),
+                    got.iter().zip(at).all(|(g, a)| (g - a).abs() < 20.0),
                     "{members} members, rank {rank}: at the barriers {got:?}, expected {at:?}"
                 );
             }
