@@ -775,7 +775,7 @@ mod tests {
         // 4913 spheres in eight chunks (615 rows, the last 608), the members'
         // bounds set by hand (the balance may move them further on the way).
         assert_eq!(4913usize.div_ceil(crate::forces::chunk_len(4913)), 8);
-        // The last: a member with no chunk, at the end.
+        // The last bounds leave the second member no chunk.
         for bounds in [
             vec![0, 1, 8],
             vec![0, 7, 8],
