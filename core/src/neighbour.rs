@@ -49,7 +49,9 @@ pub struct CellTooSmall {
 #[inline(always)]
 pub fn holds(i: usize, j: usize, n: usize) -> bool {
     let ahead = if j > i { j - i } else { j + n - i };
-    2 * ahead < n || (2 * ahead == n && j > i)
+    // `|` and `&`, not `||` and `&&`: no branch (the grid search asks this
+    // of every candidate, and half the answers are no).
+    (2 * ahead < n) | ((2 * ahead == n) & (j > i))
 }
 
 /// The pair `{i, j}` of `n` particles as `(row, partner)`: the row that
@@ -451,53 +453,105 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
     }
 
     fn rows(&self, range: std::ops::Range<usize>, from: &Candidates<'_>) -> Rows<H> {
-        let mut out = Rows {
-            end: Vec::with_capacity(range.len()),
-            partner: Vec::with_capacity(8 * range.len()),
-            owner: Vec::with_capacity(8 * range.len()),
-            history: Vec::new(),
+        let mut end = Vec::with_capacity(range.len());
+        // Room for every candidate of the outer rows (the inner filter never
+        // grows it), or for a few partners per particle (the grid search
+        // grows it when it must).
+        let room = match from {
+            Candidates::Rows(start, _) => (start[range.end] - start[range.start]) as usize,
+            Candidates::Grid(_) => 4 * range.len() + 64,
         };
+        let mut kept = Kept::with_capacity(room);
+        let mut history = Vec::new();
         let mut stencil = Stencil::default();
         let images = self.cell.images();
         let n = self.position.len();
         for i in range {
             let ri = self.position[i];
-            let first = out.partner.len();
-            let mut consider = |j: u32| {
-                let (d, _) = images.minimum_image(ri - self.position[j as usize]);
-                if d.length_squared() < self.r2 {
-                    out.partner.push(j);
-                    out.owner.push(i as u32);
-                }
-            };
+            let first = kept.len;
             match from {
                 Candidates::Grid(grid) => {
                     grid.stencil(grid.cell_of[i], &mut stencil);
-                    for &b in &stencil.bins {
-                        for &j in grid.members(b as usize) {
-                            if holds(i, j as usize, n) {
-                                consider(j);
-                            }
+                    for &(bins, image) in &stencil.runs {
+                        let members = grid.members(bins);
+                        // From the members' images next to `i`'s bin.
+                        let from = ri - image;
+                        kept.room(members.len());
+                        for &j in members {
+                            let d = from - self.position[j as usize];
+                            let near = d.length_squared() < self.r2;
+                            kept.offer(i, j, holds(i, j as usize, n) & near);
                         }
                     }
                 }
                 Candidates::Rows(start, partner) => {
-                    for &j in &partner[start[i] as usize..start[i + 1] as usize] {
-                        consider(j);
+                    let row = &partner[start[i] as usize..start[i + 1] as usize];
+                    kept.room(row.len());
+                    for &j in row {
+                        let (d, _) = images.minimum_image(ri - self.position[j as usize]);
+                        kept.offer(i, j, d.length_squared() < self.r2);
                     }
                 }
             }
-            if let Some((start, partner, history)) = self.old {
+            if let Some((start, partner, old_history)) = self.old {
                 let old = start[i] as usize..start[i + 1] as usize;
-                for &j in &out.partner[first..] {
+                for &j in &kept.partner[first..kept.len] {
                     let at = partner[old.clone()].iter().position(|&o| o == j);
-                    out.history
-                        .push(at.map_or_else(H::default, |k| history[old.start + k]));
+                    history.push(at.map_or_else(H::default, |k| old_history[old.start + k]));
                 }
             }
-            out.end.push(out.partner.len() as u32);
+            end.push(kept.len as u32);
         }
-        out
+        kept.partner.truncate(kept.len);
+        kept.owner.truncate(kept.len);
+        Rows {
+            end,
+            partner: kept.partner,
+            owner: kept.owner,
+            history,
+        }
+    }
+}
+
+/// The pairs of a chunk's rows as their candidates are tested: each
+/// candidate is written at the end and the end moves on only if it passed,
+/// so that the search does not branch on the tests, whose answers a
+/// processor cannot predict (in the grid search, half the candidates are
+/// held by the other row and most of the rest are out of range; in the
+/// inner filter, about two in three outer partners are out of the inner
+/// range). Beyond `len`, the columns hold room and rejected candidates.
+struct Kept {
+    partner: Vec<u32>,
+    owner: Vec<u32>,
+    len: usize,
+}
+
+impl Kept {
+    /// Room for `pairs` candidates to begin with.
+    fn with_capacity(pairs: usize) -> Self {
+        Self {
+            partner: vec![0; pairs],
+            owner: vec![0; pairs],
+            len: 0,
+        }
+    }
+
+    /// Room for `more` candidates after those kept.
+    #[inline(always)]
+    fn room(&mut self, more: usize) {
+        if self.partner.len() < self.len + more {
+            let room = (2 * self.partner.len()).max(self.len + more);
+            self.partner.resize(room, 0);
+            self.owner.resize(room, 0);
+        }
+    }
+
+    /// Test the pair `(i, j)`: kept if `keep` (within the room made for it).
+    #[inline(always)]
+    fn offer(&mut self, i: usize, j: u32, keep: bool) {
+        self.partner[self.len] = j;
+        self.owner[self.len] = i as u32;
+        self.len += keep as usize;
     }
 }
 
@@ -510,13 +564,40 @@ struct Grid {
     dims: [usize; 3],
     /// Bins an image row is shifted by, in x.
     shift: i64,
+    /// The cell's edges and image offset.
+    length: DVec3,
+    offset: f64,
 }
 
-/// The bins next to one bin (27, or 36 for a row next to a sheared boundary).
+/// The bins next to one bin (27, or 36 for a row next to a sheared
+/// boundary), as runs of bins next to each other in memory (three or four
+/// to a row of the stencil, split where the row wraps round the cell), each
+/// with the vector from its members to their images next to that bin. Bins
+/// are at least the list range wide and the range is below half of every
+/// edge ([`VerletList::check_fits`]), so a pair in range is in range through
+/// that image and no other: the search needs no minimum-image test per
+/// candidate, and a bin reached twice (a grid of few bins per edge) is
+/// reached through two different images, of which at most one is near.
 #[derive(Default)]
 struct Stencil {
     of: Option<u32>,
-    bins: Vec<u32>,
+    runs: Vec<([u32; 2], DVec3)>,
+}
+
+/// Bin `v` of an edge of `n` bins, wrapped into it, and how many edges the
+/// wrap went down by (so bin `v` is that bin's image `k` edges up).
+#[inline(always)]
+fn wrapped(mut v: i64, n: usize) -> (usize, i64) {
+    let (n, mut k) = (n as i64, 0);
+    while v < 0 {
+        v += n;
+        k -= 1;
+    }
+    while v >= n {
+        v -= n;
+        k += 1;
+    }
+    (v as usize, k)
 }
 
 impl Grid {
@@ -557,11 +638,16 @@ impl Grid {
             bin_members,
             dims,
             shift: (cell.offset / width.x).floor() as i64,
+            length: l,
+            offset: cell.offset,
         }
     }
 
-    fn members(&self, bin: usize) -> &[u32] {
-        &self.bin_members[self.bin_start[bin] as usize..self.bin_start[bin + 1] as usize]
+    /// The members of bins `first..end`, bin after bin.
+    #[inline]
+    fn members(&self, [first, end]: [u32; 2]) -> &[u32] {
+        &self.bin_members
+            [self.bin_start[first as usize] as usize..self.bin_start[end as usize] as usize]
     }
 
     /// Fill `s` with the stencil of `bin` (kept if `s` already holds it).
@@ -576,31 +662,34 @@ impl Grid {
             ((b / nx) % ny) as i64,
             (b / (nx * ny)) as i64,
         );
-        let wrap = |v: i64, n: usize| v.rem_euclid(n as i64) as usize;
+        let l = self.length;
         s.of = Some(bin);
-        s.bins.clear();
-        for dz in -1i64..=1 {
-            for dy in -1i64..=1 {
-                let yy = y + dy;
+        s.runs.clear();
+        for dz in -1..=1 {
+            let (zz, kz) = wrapped(z + dz, nz);
+            for dy in -1..=1 {
+                let (yy, ky) = wrapped(y + dy, ny);
                 // Row above the top (image above, shifted by +offset): partners sit
                 // near x - offset. Row below the bottom: near x + offset.
-                let (centre, xs) = if yy >= ny as i64 {
-                    (x - self.shift, -2i64..=1)
-                } else if yy < 0 {
-                    (x + self.shift, -1i64..=2)
-                } else {
-                    (x, -1i64..=1)
+                let (mut u, last) = match ky {
+                    1 => (x - self.shift - 2, x - self.shift + 1),
+                    -1 => (x + self.shift - 1, x + self.shift + 2),
+                    _ => (x - 1, x + 1),
                 };
-                for dx in xs {
-                    let at = (wrap(z + dz, nz) * ny + wrap(yy, ny)) * nx + wrap(centre + dx, nx);
-                    s.bins.push(at as u32);
+                let row = (zz * ny + yy) * nx;
+                while u <= last {
+                    let (xx, kx) = wrapped(u, nx);
+                    let run = ((last - u) as usize).min(nx - 1 - xx) + 1;
+                    let image = DVec3::new(
+                        ky as f64 * self.offset + kx as f64 * l.x,
+                        ky as f64 * l.y,
+                        kz as f64 * l.z,
+                    );
+                    s.runs
+                        .push(([(row + xx) as u32, (row + xx + run) as u32], image));
+                    u += run as i64;
                 }
             }
-        }
-        // Few bins per edge: the same bin can be reached twice.
-        if nx < 4 || ny < 3 || nz < 3 {
-            s.bins.sort_unstable();
-            s.bins.dedup();
         }
     }
 }
