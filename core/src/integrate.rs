@@ -69,11 +69,13 @@ fn kick_rows(v: &mut [DVec3], f: &[DVec3], m: &[f64], h: f64) {
 }
 
 /// `h / m`, divided again only when the mass differs from the last one (equal
-/// spheres: once per chunk instead of once per particle; same bits either way).
+/// spheres: once per chunk instead of once per particle; same bits either way),
+/// kept in all three components (the product with a force needs no broadcast
+/// per particle).
 struct PerMass {
     h: f64,
     mass: f64,
-    value: f64,
+    value: DVec3,
 }
 
 impl PerMass {
@@ -82,12 +84,12 @@ impl PerMass {
         Self {
             h,
             mass: f64::NAN,
-            value: f64::NAN,
+            value: DVec3::NAN,
         }
     }
 
     #[inline(always)]
-    fn of(&mut self, m: f64) -> f64 {
+    fn of(&mut self, m: f64) -> DVec3 {
         if m != self.mass {
             self.change(m);
         }
@@ -100,7 +102,7 @@ impl PerMass {
     #[inline(never)]
     fn change(&mut self, m: f64) {
         self.mass = m;
-        self.value = self.h / m;
+        self.value = DVec3::splat(self.h / m);
     }
 }
 
