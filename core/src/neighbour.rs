@@ -569,10 +569,11 @@ struct Grid {
     offset: f64,
 }
 
-/// The bins next to one bin (27, or 36 for a row next to a sheared
-/// boundary), as runs of bins next to each other in memory (three or four
-/// to a row of the stencil, split where the row wraps round the cell), each
-/// with the vector from its members to their images next to that bin. Bins
+/// The bins next to one bin (27, or 30 for a row next to a sheared
+/// boundary), as runs of bins next to each other in memory (each of the
+/// stencil's nine rows of three or four bins is one run, or more where it
+/// wraps round the cell), each with the vector from its members to their
+/// images next to that bin. Bins
 /// are at least the list range wide and the range is below half of every
 /// edge ([`VerletList::check_fits`]), so a pair in range is in range through
 /// that image and no other: the search needs no minimum-image test per
@@ -603,6 +604,13 @@ fn wrapped(mut v: i64, n: usize) -> (usize, i64) {
 impl Grid {
     fn new(cell: &LeesEdwardsCell, range: f64, position: &[DVec3]) -> Self {
         let l = cell.length;
+        // The stencil's images are the only near ones only then (a smaller
+        // cell is refused before: `VerletList::check_fits`).
+        assert!(
+            2.0 * range < l.min_element(),
+            "neighbour range {range} is not below half the smallest cell edge {}",
+            l.min_element()
+        );
         // Bins at least `range` wide, and no more per edge than a few more than
         // the cube root of N: a very dilute cell would otherwise ask for more
         // bins than memory holds (and wider bins are always correct).
