@@ -461,7 +461,7 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
             Candidates::Rows(start, _) => (start[range.end] - start[range.start]) as usize,
             Candidates::Grid(_) => 4 * range.len() + 64,
         };
-        let mut kept = Kept::with_capacity(room);
+        let mut kept = Kept::with_room(room);
         let mut history = Vec::new();
         let mut stencil = Stencil::default();
         let images = self.cell.images();
@@ -528,7 +528,7 @@ struct Kept {
 
 impl Kept {
     /// Room for `pairs` candidates to begin with.
-    fn with_capacity(pairs: usize) -> Self {
+    fn with_room(pairs: usize) -> Self {
         Self {
             partner: vec![0; pairs],
             owner: vec![0; pairs],
@@ -573,12 +573,12 @@ struct Grid {
 /// boundary), as runs of bins next to each other in memory (each of the
 /// stencil's nine rows of three or four bins is one run, or more where it
 /// wraps round the cell), each with the vector from its members to their
-/// images next to that bin. Bins
-/// are at least the list range wide and the range is below half of every
-/// edge ([`VerletList::check_fits`]), so a pair in range is in range through
-/// that image and no other: the search needs no minimum-image test per
-/// candidate, and a bin reached twice (a grid of few bins per edge) is
-/// reached through two different images, of which at most one is near.
+/// images next to that bin. Bins are at least the list range wide and the
+/// range is below half of every edge ([`VerletList::check_fits`]), so a pair
+/// in range is in range through that image and no other: the search needs no
+/// minimum-image test per candidate, and a bin reached twice (a grid of few
+/// bins per edge) is reached through two different images, of which at most
+/// one is near.
 #[derive(Default)]
 struct Stencil {
     of: Option<u32>,
