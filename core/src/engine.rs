@@ -564,6 +564,9 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         {
             return Err("the checkpoint does not match this scene".into());
         }
+        s.list
+            .check_fits(&s.world.cell)
+            .map_err(|e| e.to_string())?;
         self.world = s.world;
         self.list = s.list;
         self.list.index_owners();
@@ -641,6 +644,18 @@ mod tests {
         p.velocity = thermal_velocities(3, &p.position, &cell, 3.0);
         let world = World::new(p, cell);
         Engine::new(Spring, world, 1e-4, (0.3, 0.02), None).expect("fits")
+    }
+
+    #[test]
+    fn a_checkpoint_whose_cell_is_too_small_for_the_list_is_refused() {
+        let mut e = dense_sheared();
+        let mut state = e.save_state();
+        let good = state.clone();
+        // A cell edge under twice the list range (1 + 0.3).
+        state["world"]["cell"]["length"] = serde_json::json!([2.5, 2.5, 2.5]);
+        let refused = e.restore_state(state).expect_err("too small a cell");
+        assert!(refused.contains("half the smallest cell edge"), "{refused}");
+        e.restore_state(good).expect("the state as it was");
     }
 
     #[test]
