@@ -36,6 +36,19 @@ pub struct CellTooSmall {
     pub half_edge: f64,
 }
 
+/// Whether a neighbour range of `list_range` fits `cell`: below half its
+/// smallest edge, so that a pair in range is in range through one image only.
+fn fits(list_range: f64, cell: &LeesEdwardsCell) -> Result<(), CellTooSmall> {
+    let half_edge = 0.5 * cell.length.min_element();
+    if list_range >= half_edge {
+        return Err(CellTooSmall {
+            list_range,
+            half_edge,
+        });
+    }
+    Ok(())
+}
+
 /// Whether row `i` of a half list over `n` particles holds the pair `(i, j)`.
 ///
 /// Each pair sits in exactly one row: the one from which the other index lies
@@ -177,14 +190,7 @@ impl VerletList {
 
     /// Check that the list range fits the cell's minimum-image convention.
     pub fn check_fits(&self, cell: &LeesEdwardsCell) -> Result<(), CellTooSmall> {
-        let half_edge = 0.5 * cell.length.min_element();
-        if self.list_range() >= half_edge {
-            return Err(CellTooSmall {
-                list_range: self.list_range(),
-                half_edge,
-            });
-        }
-        Ok(())
+        fits(self.list_range(), cell)
     }
 
     /// How far any pair's separation may have changed since the last inner
@@ -606,11 +612,9 @@ impl Grid {
         let l = cell.length;
         // The stencil's images are the only near ones only then (a smaller
         // cell is refused before: `VerletList::check_fits`).
-        assert!(
-            2.0 * range < l.min_element(),
-            "neighbour range {range} is not below half the smallest cell edge {}",
-            l.min_element()
-        );
+        if let Err(e) = fits(range, cell) {
+            panic!("{e}");
+        }
         // Bins at least `range` wide, and no more per edge than a few more than
         // the cube root of N: a very dilute cell would otherwise ask for more
         // bins than memory holds (and wider bins are always correct).
