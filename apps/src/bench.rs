@@ -403,13 +403,16 @@ pub fn measure_all(configs: &[Config]) -> Result<Vec<Record>> {
 }
 
 /// The JSON written by `--json`.
-#[derive(Serialize, Deserialize)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct BenchFile {
     /// One record per (N, nu, threads).
     pub records: Vec<Record>,
     /// With `--paired`: one per (N, nu, threads > 1).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub paired: Vec<Paired>,
+    /// With `--cores`: the cores' speeds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cores: Option<crate::cores::Cores>,
 }
 
 /// Table header.

@@ -115,6 +115,11 @@ enum Command {
         /// Rounds of --paired (one burst of each per round).
         #[arg(long, default_value_t = shearcell_app::bench::PAIRED_ROUNDS)]
         rounds: usize,
+        /// Instead of the scene, time the engine's kick-drift on one thread
+        /// and on all (or the largest --threads count) at once, and print
+        /// the speed-up the cores allow now (see bench/lammps/README.md).
+        #[arg(long, conflicts_with_all = ["paired", "scene"])]
+        cores: bool,
     },
 }
 
@@ -183,7 +188,11 @@ fn dispatch(command: Command) -> Result<()> {
             scene,
             paired,
             rounds,
+            cores,
         } => {
+            if cores {
+                return bench_cores(&threads, json);
+            }
             let first = |v: &[f64]| v.first().copied();
             match (scene, n.first(), nu.first()) {
                 (true, Some(&n), Some(&nu)) => {
@@ -466,6 +475,29 @@ fn bench(
     write_bench_json(json, records, Vec::new())
 }
 
+/// `shearcell bench --cores` on the largest of `threads` (default: all cores).
+fn bench_cores(threads: &[usize], json: Option<PathBuf>) -> Result<()> {
+    use shearcell_app::cores;
+    let all = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let t = threads.iter().copied().max().unwrap_or(all);
+    if t < 2 {
+        anyhow::bail!("bench --cores needs two threads or more (this machine has {all} cores)");
+    }
+    let c = cores::measure(t, cores::BURSTS, cores::ROUNDS);
+    print!("{}", cores::report(&c));
+    if let Some(path) = json {
+        let file = shearcell_app::bench::BenchFile {
+            cores: Some(c),
+            ..Default::default()
+        };
+        shearcell_app::output::write_atomic(
+            &path,
+            serde_json::to_string_pretty(&file)?.as_bytes(),
+        )?;
+    }
+    Ok(())
+}
+
 /// Write `shearcell bench`'s records as JSON, if asked.
 fn write_bench_json(
     json: Option<PathBuf>,
@@ -473,7 +505,11 @@ fn write_bench_json(
     paired: Vec<shearcell_app::bench::Paired>,
 ) -> Result<()> {
     if let Some(path) = json {
-        let file = shearcell_app::bench::BenchFile { records, paired };
+        let file = shearcell_app::bench::BenchFile {
+            records,
+            paired,
+            ..Default::default()
+        };
         shearcell_app::output::write_atomic(
             &path,
             serde_json::to_string_pretty(&file)?.as_bytes(),

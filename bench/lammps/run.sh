@@ -30,7 +30,7 @@
 #
 # Output: a table on stdout, DIR/results.csv (medians, one row per (N, nu, threads), with
 # each code's speed-up over its own one-thread rate) and DIR/runs.csv (every run of both
-# codes) and, with PAIRED_ROUNDS > 0, a second table and DIR/paired.csv (shearcell's paired
+# codes), DIR/cores.csv (`shearcell bench --cores` after each many-thread run) and, with PAIRED_ROUNDS > 0, a second table and DIR/paired.csv (shearcell's paired
 # speed-ups; its JSON and log in DIR/work). DIR defaults to this script's folder.
 set -euo pipefail
 
@@ -172,9 +172,18 @@ def shearcell(path, n, nu, threads):
         out["t_" + k] = s.get(k, "")
     print(" ".join(f"{k}={v}" for k, v in out.items()))
 
-def summarise(runs_csv, results_csv, note):
-    import csv
+def cores(path):
+    """The probe's figures as a CSV tail: alone, fastest, slowest (ns/sphere), balanced, even."""
+    c = json.load(open(path))["cores"]
+    print(f'{c["alone_ns"]:.4g},{c["busy_ns"][0]:.4g},{c["busy_ns"][1]:.4g},{c["balanced"]:.4f},{c["even"]:.4f}')
+
+def summarise(runs_csv, results_csv, note, cores_csv=""):
+    import csv, os
     rows = list(csv.DictReader(open(runs_csv)))
+    probes = list(csv.DictReader(open(cores_csv))) if cores_csv and os.path.exists(cores_csv) else []
+    def allowed(k, field):
+        vals = [float(p[field]) for p in probes if (int(p["n"]), float(p["nu"]), int(p["threads"])) == k]
+        return statistics.median(vals) if vals else float("nan")
     keys = []
     for r in rows:
         k = (int(r["n"]), float(r["nu"]), int(r["threads"]))
@@ -193,7 +202,7 @@ def summarise(runs_csv, results_csv, note):
     cols = ["n", "nu", "threads", "lammps_mode", "lammps_skin", "reps", "lammps_psps", "shearcell_psps", "ratio",
             "lammps_rss_bytes_per_particle", "shearcell_rss_bytes_per_particle",
             "lammps_own_estimate_bytes_per_particle", "lammps_cpu_pct", "lammps_steps", "shearcell_steps",
-            "lammps_speedup", "shearcell_speedup"]
+            "lammps_speedup", "shearcell_speedup", "cores_allow_balanced", "cores_allow_even"]
     out = []
     for k in keys:
         n, nu, th = k
@@ -208,7 +217,8 @@ def summarise(runs_csv, results_csv, note):
                     "lammps_rss_bytes_per_particle": lr / n, "shearcell_rss_bytes_per_particle": sr / n,
                     "lammps_own_estimate_bytes_per_particle": le / n,
                     "lammps_cpu_pct": med("lammps", k, "cpu_pct"),
-                    "lammps_steps": first("lammps", k, "steps"), "shearcell_steps": first("shearcell", k, "steps")})
+                    "lammps_steps": first("lammps", k, "steps"), "shearcell_steps": first("shearcell", k, "steps"),
+                    "cores_allow_balanced": allowed(k, "balanced"), "cores_allow_even": allowed(k, "even")})
     # Each code's speed-up over its own one-thread rate at the same (N, nu): the ratio of the medians.
     one = {(r["n"], r["nu"]): r for r in out if r["threads"] == 1}
     for r in out:
@@ -225,15 +235,17 @@ def summarise(runs_csv, results_csv, note):
         return "-".rjust(int(fmt.split(".")[0])) if x != x else format(x, fmt)
     print(f"{'N':>6} {'nu':>4} {'thr':>3} {'LAMMPS p-steps/s':>16} {'shearcell p-steps/s':>19} "
           f"{'ratio':>6} {'LAMMPS B/particle':>17} {'shearcell B/particle':>20} {'LAMMPS CPU%':>11} "
-          f"{'LAMMPS x1thr':>12} {'shearcell x1thr':>15}")
+          f"{'LAMMPS x1thr':>12} {'shearcell x1thr':>15} {'cores allow':>11}")
     for r in out:
         print(f"{r['n']:>6} {r['nu']:>4} {r['threads']:>3} {g(r['lammps_psps'], '16.3e')} "
               f"{g(r['shearcell_psps'], '19.3e')} {g(r['ratio'], '6.2f')} "
               f"{g(r['lammps_rss_bytes_per_particle'], '17.0f')} {g(r['shearcell_rss_bytes_per_particle'], '20.0f')} "
               f"{g(r['lammps_cpu_pct'], '11.1f')} {g(r['lammps_speedup'], '12.2f')} "
-              f"{g(r['shearcell_speedup'], '15.2f')}")
+              f"{g(r['shearcell_speedup'], '15.2f')} {g(r['cores_allow_balanced'], '11.2f')}")
     print("(B/particle = peak RSS of the whole process(es) / N; LAMMPS with T MPI ranks: T x the largest rank's RSS;")
-    print(" x1thr = each code's rate over its own one-thread rate at the same N and nu, ratio of the medians)")
+    print(" x1thr = each code's rate over its own one-thread rate at the same N and nu, ratio of the medians;")
+    print(" cores allow = median over the reps of `shearcell bench --cores` run right after each T-thread shearcell")
+    print(" run: the speed-up the cores' speeds allowed the kick-drift then, with shares matched to them; see README.md)")
     if note:
         print(note)
 
@@ -278,8 +290,10 @@ if __name__ == "__main__":
         lammps(sys.argv[2])
     elif what == "shearcell":
         shearcell(sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
+    elif what == "cores":
+        cores(sys.argv[2])
     elif what == "summarise":
-        summarise(sys.argv[2], sys.argv[3], sys.argv[4] if len(sys.argv) > 4 else "")
+        summarise(*sys.argv[2:6])
     elif what == "paired":
         paired(sys.argv[2], sys.argv[3])
 PYEOF
@@ -364,6 +378,20 @@ run_shearcell() { # n nu threads rep
     [ -z "$peak" ] || [ "$peak" = nan ] && peak="$rss"
     echo "shearcell,$n,$nu,$th,$rep,threads,,$(kv "$info" steps),,$(kv "$info" psps),$peak,,,,,,,$(kv "$info" t_neighbour),$(kv "$info" t_forces),$(kv "$info" t_integration),,$(kv "$info" t_observers)" >> "$RUNS"
     log "shearcell N=$n nu=$nu threads=$th rep=$rep: $(kv "$info" psps) particle-steps/s"
+    if [ "$th" -gt 1 ]; then probe_cores "$n" "$nu" "$th" "$rep"; fi
+}
+
+CORES="$OUT/cores.csv"
+echo "n,nu,threads,rep,alone_ns,fastest_ns,slowest_ns,balanced,even" > "$CORES"
+probe_cores() { # n nu threads rep: how fast the cores run now (appends to cores.csv)
+    local json="$WORK/cores_${1}_${2}_${3}_${4}.json" row
+    if "$SHEARCELL" bench --cores --threads "$3" --json "$json" > "$WORK/cores_${1}_${2}_${3}_${4}.out" 2>&1 \
+            && row="$(python3 "$PY" cores "$json")"; then
+        echo "$1,$2,$3,$4,$row" >> "$CORES"
+        log "  the cores allowed a speed-up of $(cut -d, -f4 <<< "$row") on $3 threads then (alone, fastest, slowest ns/sphere: $(cut -d, -f1-3 <<< "$row"))"
+    else
+        log "  shearcell bench --cores failed: see $WORK/cores_${1}_${2}_${3}_${4}.out"
+    fi
 }
 
 # ---------------------------------------------------------------- the runs
@@ -401,8 +429,8 @@ NOTE=""
 if [ "$HAVE_SC" != 1 ]; then NOTE="NOTE: shearcell bench is not available yet ('shearcell bench --help' failed): LAMMPS column only."; fi
 echo
 echo "LAMMPS $LMP_VERSION ($LMP_BIN); parallel runs via: $(parallel_mode 2)"
-python3 "$PY" summarise "$RUNS" "$OUT/results.csv" "$NOTE"
-echo "results: $OUT/results.csv   every run: $RUNS"
+python3 "$PY" summarise "$RUNS" "$OUT/results.csv" "$NOTE" "$CORES"
+echo "results: $OUT/results.csv   every run: $RUNS   the cores' speeds: $CORES"
 
 # ---------------------------------------------------------------- paired speed-ups
 # The host's speed drifts over minutes (and one core at a time); runs minutes apart
