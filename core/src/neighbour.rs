@@ -649,7 +649,8 @@ impl Grid {
             bin_start,
             bin_members,
             dims,
-            shift: (cell.offset / width.x).floor() as i64,
+            // The offset is below `Lx`, but the quotient can round up to `nx`.
+            shift: ((cell.offset / width.x).floor() as i64).min(nx as i64 - 1),
             length: l,
             offset: cell.offset,
         }
@@ -844,6 +845,19 @@ mod tests {
         let mut hist: Vec<u32> = Vec::new();
         list.rebuild(&cell, &pos, &mut hist, &mut Team::solo());
         (cell, pos, list, hist)
+    }
+
+    #[test]
+    fn the_stencil_shift_is_below_the_bins_per_edge_for_an_offset_just_below_the_edge() {
+        // 5.27 / 5 rounds down, so an offset one ulp below 5.27 divided by the
+        // bin width rounds up to 5 bins.
+        let mut cell = LeesEdwardsCell::new(DVec3::new(5.27, 6.0, 6.0), 1.0);
+        cell.offset = 5.27f64.next_down();
+        let width = 5.27 / 5.0;
+        assert_eq!((cell.offset / width).floor(), 5.0);
+        let position = [DVec3::splat(1.0), DVec3::splat(3.0)];
+        let grid = Grid::new(&cell, 1.0, &position);
+        assert_eq!((grid.dims[0], grid.shift), (5, 4));
     }
 
     #[test]
