@@ -33,13 +33,20 @@
 //! Each frame is flushed as it is written, so a killed run leaves whole
 //! frames. A write error stops the trajectory and fails the run
 //! ([`Observer::failure`]).
+//!
+//! **Checkpoints.** The file is emptied when production begins, not when the
+//! scene is read, and a checkpoint holds its length: a run resumed from a
+//! checkpoint cuts the file back to that length (dropping the frames written
+//! after the checkpoint by the run that stopped) and goes on appending, so the
+//! file ends up as an uninterrupted run writes it. A file shorter than at the
+//! checkpoint (changed since) is refused.
 
 use serde::{Deserialize, Serialize};
 use shearcell_core::DVec3;
 use shearcell_core::cell::LeesEdwardsCell;
 use shearcell_core::observer::{Observer, ObserverContext, ObserverSpec, Report, Sample};
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// The settings both trajectory formats take.
@@ -150,11 +157,22 @@ pub struct Trajectory {
     out: Option<BufWriter<File>>,
     frame: FrameWriter,
     frames: u64,
+    /// The file's length after the last whole frame.
+    bytes: u64,
     error: Option<String>,
 }
 
+/// What a checkpoint keeps of a trajectory.
+#[derive(Serialize, Deserialize)]
+struct Written {
+    frames: u64,
+    bytes: u64,
+}
+
 impl Trajectory {
-    /// Create the file in the output folder; a failure is kept for [`Observer::failure`].
+    /// Open (or create) the file in the output folder, as it is: it is emptied
+    /// when production begins, or cut back to a checkpoint's length. A
+    /// failure is kept for [`Observer::failure`].
     fn open(
         name: &'static str,
         spec: &TrajectorySpec,
@@ -180,6 +198,7 @@ impl Trajectory {
             out,
             frame,
             frames: 0,
+            bytes: 0,
             error,
         }
     }
@@ -203,24 +222,46 @@ impl Trajectory {
         })?;
         let path = dir.join(file);
         std::fs::create_dir_all(dir)
-            .and_then(|()| File::create(&path))
+            .and_then(|()| {
+                OpenOptions::new()
+                    .create(true)
+                    .write(true)
+                    .truncate(false)
+                    .open(&path)
+            })
             .map(BufWriter::new)
             .map_err(|e| format!("observer `{name}`: creating {}: {e}", path.display()))
     }
 
+    /// Cut the file to `bytes` and write on from there.
+    fn cut_to(out: &mut BufWriter<File>, bytes: u64) -> io::Result<()> {
+        out.flush()?;
+        let file = out.get_mut();
+        file.set_len(bytes)?;
+        file.seek(SeekFrom::Start(bytes)).map(|_| ())
+    }
+
+    /// Keep the first error, and stop writing.
+    fn fail(&mut self, doing: &str, e: impl std::fmt::Display) {
+        self.error = Some(format!(
+            "observer `{}`: {doing} {}: {e}",
+            self.name,
+            self.path.display()
+        ));
+        self.out = None;
+    }
+
     fn write(&mut self, s: &Sample<'_>) {
         let Some(out) = &mut self.out else { return };
-        let written = (self.frame)(out, s, &TiltedCell::of(s.cell)).and_then(|()| out.flush());
+        let written = (self.frame)(out, s, &TiltedCell::of(s.cell))
+            .and_then(|()| out.flush())
+            .and_then(|()| out.get_mut().stream_position());
         match written {
-            Ok(()) => self.frames += 1,
-            Err(e) => {
-                self.error = Some(format!(
-                    "observer `{}`: writing {}: {e}",
-                    self.name,
-                    self.path.display()
-                ));
-                self.out = None;
+            Ok(end) => {
+                self.frames += 1;
+                self.bytes = end;
             }
+            Err(e) => self.fail("writing", e),
         }
     }
 }
@@ -239,6 +280,11 @@ impl Observer for Trajectory {
     }
 
     fn begin(&mut self, s: &Sample<'_>) {
+        if let Some(out) = &mut self.out
+            && let Err(e) = Self::cut_to(out, 0)
+        {
+            self.fail("emptying", e);
+        }
         self.write(s);
     }
 
@@ -259,6 +305,38 @@ impl Observer for Trajectory {
 
     fn failure(&self) -> Option<String> {
         self.error.clone()
+    }
+
+    fn save(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(Written {
+            frames: self.frames,
+            bytes: self.bytes,
+        })
+        .ok()
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        let saved: Written = serde_json::from_value(state).map_err(|e| e.to_string())?;
+        let Some(out) = self.out.as_mut() else {
+            return Err(self.failure().unwrap_or_default());
+        };
+        let path = self.path.display();
+        let held = out
+            .get_ref()
+            .metadata()
+            .map_err(|e| format!("observer `{}`: reading {path}: {e}", self.name))?
+            .len();
+        if held < saved.bytes {
+            return Err(format!(
+                "observer `{}`: {path} holds {held} bytes, fewer than the {} it held at the \
+                 checkpoint (it was changed since)",
+                self.name, saved.bytes
+            ));
+        }
+        Self::cut_to(out, saved.bytes)
+            .map_err(|e| format!("observer `{}`: cutting {path} back: {e}", self.name))?;
+        (self.frames, self.bytes) = (saved.frames, saved.bytes);
+        Ok(())
     }
 }
 

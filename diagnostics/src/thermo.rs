@@ -168,6 +168,20 @@ impl Observer for Thermo {
     fn report(&self, r: &mut Report) {
         r.files.insert("thermo.csv".into(), self.columns.to_csv());
     }
+
+    fn save(&self) -> Option<serde_json::Value> {
+        self.columns.save()
+    }
+
+    /// The lines so far; on stdout the header again if lines came before
+    /// (as LAMMPS prints one at the start of each run).
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        self.columns.restore_json(state)?;
+        if self.stdout && !self.columns.is_empty() {
+            println!("{}", self.header_line());
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -1,10 +1,11 @@
 //! Checkpoint and restart: a resumed run is bit-identical to an
-//! uninterrupted one. Determinism: 1 and 2 threads give the same bits.
+//! uninterrupted one, its trajectory files and thermo log included.
+//! Determinism: 1 and 2 threads give the same bits.
 
 use serde_json::Value;
 use shearcell_app::runner::{execute_prepared, summarize};
 use shearcell_core::config::Scene;
-use shearcell_core::prepare::prepare;
+use shearcell_core::prepare::{prepare, prepare_in};
 use shearcell_core::run::{Checkpoint, Hooks, Resume, run_from};
 use shearcell_tests::default_scene_with;
 
@@ -72,6 +73,84 @@ fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
             .collect()
     };
     assert_eq!(strip(&resumed.timeseries), strip(&series_whole));
+}
+
+#[test]
+fn a_resumed_run_writes_its_trajectories_and_logs_as_an_uninterrupted_one() {
+    let text = default_scene_with(&[("warmup_strain", "1.0"), ("production_strain", "3.0")])
+        + r#"
+[[observers]]
+type = "lammps_dump"
+every = 5000
+
+[[observers]]
+type = "extxyz"
+every = 7000
+
+[[observers]]
+type = "thermo"
+every = 3000
+stdout = false
+
+[[observers]]
+type = "contact_g0"
+every = 5000
+"#;
+    let dir = std::env::temp_dir().join(format!("shearcell-restart-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let files = ["dump.lammpstrj", "trajectory.extxyz"];
+    let read = |f: &str| std::fs::read(dir.join(f)).unwrap();
+    // Uninterrupted, a checkpoint two thirds in (in production) on the way.
+    let mut p = prepare_in(scene(&text), Some(&dir)).unwrap();
+    let every = (p.plan.warmup_steps + p.plan.production_steps) * 2 / 3;
+    assert!(every > p.plan.warmup_steps);
+    let mut saved: Vec<Checkpoint> = Vec::new();
+    let outcome = run_from(
+        &mut p,
+        Resume::default(),
+        Hooks {
+            progress: &mut |_| {},
+            checkpoint_every: Some(every),
+            on_checkpoint: &mut |cp| saved.push(cp.clone()),
+        },
+    );
+    assert!(outcome.aborted.is_none());
+    let whole = summarize(&p, &outcome);
+    let written = files.map(read);
+    let cp_text = serde_json::to_string(&saved[0]).unwrap();
+    let checkpoint = || -> Checkpoint { serde_json::from_str(&cp_text).unwrap() };
+    let fresh = || -> Scene { serde_json::from_value(checkpoint().scene).unwrap() };
+    // The files now hold frames from after the checkpoint too, as those of a
+    // run killed after it would: resuming must drop them, not repeat them.
+    // Reading the scene leaves the files as they are.
+    let mut q = prepare_in(fresh(), Some(&dir)).unwrap();
+    assert_eq!(files.map(read), written);
+    let at = q.restore(checkpoint()).unwrap();
+    for (f, whole) in files.iter().zip(&written) {
+        let cut = read(f);
+        assert!(!cut.is_empty() && cut.len() < whole.len(), "{f}");
+        assert!(whole.starts_with(&cut), "{f}");
+    }
+    let hooks = Hooks {
+        progress: &mut |_| {},
+        checkpoint_every: None,
+        on_checkpoint: &mut |_| {},
+    };
+    let resumed = execute_prepared(q, at, hooks);
+    assert!(resumed.aborted.is_none());
+    assert_eq!(files.map(read), written);
+    for f in ["thermo.csv", "g_of_r.csv"] {
+        assert_eq!(resumed.files[f], whole.files[f], "{f}");
+    }
+    assert_eq!(resumed.summary["contact_g0"], whole.summary["contact_g0"]);
+    assert_eq!(resumed.summary["lammps_dump"], whole.summary["lammps_dump"]);
+    assert!(whole.summary["lammps_dump"]["frames"].as_u64().unwrap() > 2);
+    // A trajectory shorter than at the checkpoint was changed since: refused.
+    std::fs::write(dir.join(files[0]), b"ITEM: TIMESTEP\n").unwrap();
+    let mut r = prepare_in(fresh(), Some(&dir)).unwrap();
+    let why = r.restore(checkpoint()).err().unwrap();
+    assert!(why.contains("fewer than"), "{why}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -207,6 +207,28 @@ impl Observer for ContactG0 {
         r.files.insert("g_of_r.csv".into(), self.g_of_r().to_csv());
         self.g0.export(r);
     }
+
+    fn save(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(Saved {
+            bins: self.bins.clone(),
+            g0: self.g0.clone(),
+        })
+        .ok()
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        let saved: Saved = serde_json::from_value(state).map_err(|e| e.to_string())?;
+        self.g0.restore(saved.g0)?;
+        self.bins = saved.bins;
+        Ok(())
+    }
+}
+
+/// What a checkpoint keeps of [`ContactG0`]: the histogram and the samples.
+#[derive(Serialize, Deserialize)]
+struct Saved {
+    bins: Vec<u64>,
+    g0: Columns,
 }
 
 #[cfg(test)]
