@@ -87,9 +87,11 @@ impl Columns {
         for _ in 0..n {
             let u = DVec3::new(uniform(), uniform(), uniform());
             c.r.push(u * cell.length);
+            // Slow, and nearly unforced: few spheres cross a face in the
+            // probe's 16000 drifts.
             let w = DVec3::new(uniform(), uniform(), uniform()) - 0.5;
             c.v.push(w);
-            c.f.push(w * 10.0);
+            c.f.push(w * 0.01);
         }
         c
     }
@@ -162,9 +164,10 @@ fn busy(columns: &mut [Columns], cell: &LeesEdwardsCell, rounds: usize) -> Vec<f
     })
 }
 
-/// Run the probe on `threads` threads (at least 2).
+/// Run the probe on `threads` threads (2 or more, and no more than the
+/// cores: the barrier spins).
 pub fn measure(threads: usize, bursts: usize, rounds: usize) -> Cores {
-    let threads = threads.max(2);
+    assert!((2..=SPHERES).contains(&threads), "{threads} probe threads");
     let length = (SPHERES as f64 * std::f64::consts::PI / 6.0 / 0.3).cbrt();
     let cell = LeesEdwardsCell::new(DVec3::splat(length), 1.0);
     let share = SPHERES / threads;
@@ -175,11 +178,12 @@ pub fn measure(threads: usize, bursts: usize, rounds: usize) -> Cores {
     let (mut s, mut fastest, mut slowest, mut balanced, mut even) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for burst in 0..bursts {
+        // Seconds per sphere.
         let one = |alone: &mut Columns| {
             let mut t: Vec<f64> = (0..rounds).map(|_| alone.drift(&cell)).collect();
             median(&mut t) / (share * threads) as f64
         };
-        let (one_ns, many) = if burst % 2 == 0 {
+        let (one_s, many) = if burst % 2 == 0 {
             let a = one(&mut alone);
             (a, busy(&mut shares, &cell, rounds))
         } else {
@@ -189,11 +193,11 @@ pub fn measure(threads: usize, bursts: usize, rounds: usize) -> Cores {
         let per_sphere: Vec<f64> = many.iter().map(|t| t / share as f64).collect();
         let low = per_sphere.iter().copied().fold(f64::INFINITY, f64::min);
         let high = per_sphere.iter().copied().fold(0.0, f64::max);
-        s.push(one_ns * 1e9);
+        s.push(one_s * 1e9);
         fastest.push(low * 1e9);
         slowest.push(high * 1e9);
-        balanced.push(one_ns * per_sphere.iter().map(|a| 1.0 / a).sum::<f64>());
-        even.push(threads as f64 * one_ns / high);
+        balanced.push(one_s * per_sphere.iter().map(|a| 1.0 / a).sum::<f64>());
+        even.push(threads as f64 * one_s / high);
     }
     Cores {
         threads,

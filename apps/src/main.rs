@@ -36,7 +36,8 @@ enum Command {
         /// Write a checkpoint (checkpoint.json in the output folder) every N steps.
         #[arg(long, value_name = "N")]
         checkpoint_every: Option<u64>,
-        /// Continue the run whose checkpoint is in DIR (writes into DIR unless --out).
+        /// Continue the run whose checkpoint is in DIR (writes into DIR unless
+        /// --out; a trajectory is continued in the folder written into).
         #[arg(long, value_name = "DIR", conflicts_with = "scene")]
         resume: Option<PathBuf>,
         /// Worker threads (default: all cores). Results do not depend on it.
@@ -118,7 +119,7 @@ enum Command {
         /// Instead of the scene, time the engine's kick-drift on one thread
         /// and on all (or the largest --threads count) at once, and print
         /// the speed-up the cores allow now (see bench/lammps/README.md).
-        #[arg(long, conflicts_with_all = ["paired", "scene"])]
+        #[arg(long, conflicts_with_all = ["paired", "scene", "n", "nu", "skin", "inner_skin", "rounds"])]
         cores: bool,
     },
 }
@@ -266,12 +267,14 @@ fn run(
 ) -> Result<()> {
     let (prepared, at, dir) = match &resume {
         Some(dir) => {
-            let (p, at) = runner::load_checkpoint(dir)?;
-            (p, at, out.unwrap_or_else(|| dir.clone()))
+            let out = out.unwrap_or_else(|| dir.clone());
+            let (p, at) = runner::load_checkpoint(dir, &out)?;
+            (p, at, out)
         }
         None => {
             let scene = runner::load_scene(scene.as_deref())?;
             let dir = out.unwrap_or_else(|| runner::default_out_dir(&scene));
+            runner::remove_stale_checkpoint(&dir)?;
             let prepared = shearcell_core::prepare::prepare_in(scene, Some(&dir))?;
             (prepared, Default::default(), dir)
         }
@@ -480,8 +483,11 @@ fn bench_cores(threads: &[usize], json: Option<PathBuf>) -> Result<()> {
     use shearcell_app::cores;
     let all = std::thread::available_parallelism().map_or(1, |c| c.get());
     let t = threads.iter().copied().max().unwrap_or(all);
-    if t < 2 {
-        anyhow::bail!("bench --cores needs two threads or more (this machine has {all} cores)");
+    if !(2..=all).contains(&t) {
+        anyhow::bail!(
+            "bench --cores times 2 threads or more, at most one per core (its barrier spins): \
+             {t} asked, {all} cores here"
+        );
     }
     let c = cores::measure(t, cores::BURSTS, cores::ROUNDS);
     print!("{}", cores::report(&c));

@@ -244,13 +244,29 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     write_atomic(path, serde_json::to_string(value)?.as_bytes())
 }
 
+/// Before a fresh run into `dir`: remove a checkpoint an earlier run left
+/// there, which would otherwise resume that run over this one's files.
+pub fn remove_stale_checkpoint(dir: &Path) -> Result<()> {
+    let path = dir.join(CHECKPOINT_FILE);
+    match std::fs::remove_file(&path) {
+        Ok(()) => {
+            tracing::warn!("removed {} (of an earlier run)", path.display());
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e).with_context(|| format!("removing {}", path.display())),
+    }
+}
+
 /// Write a checkpoint, atomically.
 pub fn write_checkpoint(path: &Path, cp: &Checkpoint) -> Result<()> {
     write_json(path, cp)
 }
 
-/// Rebuild a run from the checkpoint in `dir`.
-pub fn load_checkpoint(dir: &Path) -> Result<(Prepared, Resume)> {
+/// Rebuild a run from the checkpoint in `dir`, its observers writing into
+/// `out` (the folder the resumed run writes into: a trajectory is continued
+/// there).
+pub fn load_checkpoint(dir: &Path, out: &Path) -> Result<(Prepared, Resume)> {
     let path = dir.join(CHECKPOINT_FILE);
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
@@ -258,7 +274,7 @@ pub fn load_checkpoint(dir: &Path) -> Result<(Prepared, Resume)> {
         serde_json::from_str(&text).with_context(|| format!("in {}", path.display()))?;
     let scene: Scene = serde_json::from_value(cp.scene.clone())
         .with_context(|| format!("the scene in {}", path.display()))?;
-    let mut prepared = prepare_in(scene, Some(dir))?;
+    let mut prepared = prepare_in(scene, Some(out))?;
     let at = prepared
         .restore(cp)
         .map_err(|e| anyhow::anyhow!("{e}"))

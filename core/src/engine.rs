@@ -567,6 +567,13 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         s.list
             .check_fits(&s.world.cell)
             .map_err(|e| e.to_string())?;
+        let cell = &s.world.cell;
+        if !(0.0..cell.length.x).contains(&cell.offset) {
+            return Err(format!(
+                "the checkpoint's image offset {} is outside [0, Lx = {})",
+                cell.offset, cell.length.x
+            ));
+        }
         self.world = s.world;
         self.list = s.list;
         self.list.index_owners();
@@ -655,6 +662,11 @@ mod tests {
         state["world"]["cell"]["length"] = serde_json::json!([2.5, 2.5, 2.5]);
         let refused = e.restore_state(state).expect_err("too small a cell");
         assert!(refused.contains("half the smallest cell edge"), "{refused}");
+        // An image offset outside [0, Lx), which the grid's stencil assumes.
+        let mut state = good.clone();
+        state["world"]["cell"]["offset"] = state["world"]["cell"]["length"][0].clone();
+        let refused = e.restore_state(state).expect_err("offset of Lx");
+        assert!(refused.contains("image offset"), "{refused}");
         e.restore_state(good).expect("the state as it was");
     }
 

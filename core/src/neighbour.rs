@@ -615,6 +615,14 @@ impl Grid {
         if let Err(e) = fits(range, cell) {
             panic!("{e}");
         }
+        // The shift below is that of an offset in [0, Lx) (the cell keeps it
+        // there; a restored state is checked).
+        assert!(
+            (0.0..l.x).contains(&cell.offset),
+            "image offset {} outside [0, Lx = {})",
+            cell.offset,
+            l.x
+        );
         // Bins at least `range` wide, and no more per edge than a few more than
         // the cube root of N: a very dilute cell would otherwise ask for more
         // bins than memory holds (and wider bins are always correct).

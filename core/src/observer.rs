@@ -150,6 +150,10 @@ pub trait Observer: Send {
     fn needs_pairs(&self) -> bool {
         true
     }
+    /// A run begins from its first step (not a resumed one): discard what an
+    /// earlier run left (a trajectory file of the same name is emptied here,
+    /// not when the scene is read, so that a resumed run can keep its own).
+    fn start(&mut self) {}
     /// Production begins: the state just before the first production step.
     /// Pair sums in this sample are not tallied.
     fn begin(&mut self, _state: &Sample<'_>) {}

@@ -268,6 +268,9 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
         checkpoint_every: hooks.checkpoint_every,
     };
     let mut aborted = None;
+    if at.steps_done == 0 {
+        p.observers.iter_mut().for_each(|o| o.start());
+    }
     while at.steps_done < total {
         let g = at.steps_done;
         if g == warmup {

@@ -34,12 +34,13 @@
 //! frames. A write error stops the trajectory and fails the run
 //! ([`Observer::failure`]).
 //!
-//! **Checkpoints.** The file is emptied when production begins, not when the
-//! scene is read, and a checkpoint holds its length: a run resumed from a
-//! checkpoint cuts the file back to that length (dropping the frames written
-//! after the checkpoint by the run that stopped) and goes on appending, so the
-//! file ends up as an uninterrupted run writes it. A file shorter than at the
-//! checkpoint (changed since) is refused.
+//! **Checkpoints.** The file is emptied when a run starts from its first
+//! step ([`Observer::start`]), not when the scene is read, and a checkpoint
+//! holds its length: a run resumed from a checkpoint cuts the file back to
+//! that length (dropping the frames written after the checkpoint by the run
+//! that stopped) and goes on appending, so the file ends up as an
+//! uninterrupted run writes it. A file shorter than at the checkpoint
+//! (changed since, or not in the folder the run resumes into) is refused.
 
 use serde::{Deserialize, Serialize};
 use shearcell_core::DVec3;
@@ -171,8 +172,8 @@ struct Written {
 
 impl Trajectory {
     /// Open (or create) the file in the output folder, as it is: it is emptied
-    /// when production begins, or cut back to a checkpoint's length. A
-    /// failure is kept for [`Observer::failure`].
+    /// when a run starts, or cut back to a checkpoint's length. A failure is
+    /// kept for [`Observer::failure`].
     fn open(
         name: &'static str,
         spec: &TrajectorySpec,
@@ -279,12 +280,15 @@ impl Observer for Trajectory {
         false
     }
 
-    fn begin(&mut self, s: &Sample<'_>) {
+    fn start(&mut self) {
         if let Some(out) = &mut self.out
             && let Err(e) = Self::cut_to(out, 0)
         {
             self.fail("emptying", e);
         }
+    }
+
+    fn begin(&mut self, s: &Sample<'_>) {
         self.write(s);
     }
 
@@ -329,7 +333,8 @@ impl Observer for Trajectory {
         if held < saved.bytes {
             return Err(format!(
                 "observer `{}`: {path} holds {held} bytes, fewer than the {} it held at the \
-                 checkpoint (it was changed since)",
+                 checkpoint: it was changed since, or the run resumes into another folder \
+                 (copy the file there, or resume without --out)",
                 self.name, saved.bytes
             ));
         }
@@ -572,6 +577,55 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn reading_the_scene_keeps_an_earlier_trajectory_and_a_fresh_run_empties_it() {
+        let (cell, p) = scene(1.5);
+        let dir = std::env::temp_dir().join(format!("shearcell-dump-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("dump.lammpstrj");
+        std::fs::write(&file, "an earlier run's frames\n").unwrap();
+        let ctx = ObserverContext {
+            particles: 40,
+            volume: cell.volume(),
+            diameter: 1.0,
+            mass: 1.0,
+            material_density: 1.0,
+            shear_rate: 0.7,
+            dt: 1e-3,
+            sample_every: 10,
+            output_dir: Some(dir.clone()),
+        };
+        let spec = LammpsDumpSpec(TrajectorySpec {
+            every: 100,
+            file: None,
+        });
+        let mut dump = spec.build(&ctx);
+        assert_eq!(dump.failure(), None);
+        assert_eq!(
+            std::fs::read_to_string(&file).unwrap(),
+            "an earlier run's frames\n"
+        );
+        dump.start();
+        assert_eq!(std::fs::metadata(&file).unwrap().len(), 0);
+        let pairs = PairTotals::default();
+        let sample = Sample {
+            step: 0,
+            time: 0.0,
+            wall_seconds: 0.0,
+            cell: &cell,
+            particles: &p,
+            pairs: &pairs,
+            dissipated: 0.0,
+            collisions: 0,
+            kinetic: Default::default(),
+        };
+        dump.begin(&sample);
+        let frame = std::fs::read_to_string(&file).unwrap();
+        assert!(frame.starts_with("ITEM: TIMESTEP\n0\n"), "{frame}");
+        assert_eq!(dump.save().unwrap()["bytes"], frame.len());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -79,6 +79,7 @@ impl ObserverSpec for ThermoSpec {
             stdout: self.stdout,
             header,
             columns: Columns::new(names),
+            begun: false,
             stress_unit,
             ctx: ctx.clone(),
         })
@@ -95,8 +96,17 @@ pub struct Thermo {
     stdout: bool,
     header: Vec<String>,
     columns: Columns,
+    /// Production has begun (the header is on stdout).
+    begun: bool,
     stress_unit: f64,
     ctx: ObserverContext,
+}
+
+/// What a checkpoint keeps of a [`Thermo`] log.
+#[derive(Serialize, Deserialize)]
+struct SavedLog {
+    begun: bool,
+    columns: Columns,
 }
 
 impl Thermo {
@@ -138,6 +148,7 @@ impl Observer for Thermo {
     }
 
     fn begin(&mut self, _s: &Sample<'_>) {
+        self.begun = true;
         if self.stdout {
             println!("{}", self.header_line());
         }
@@ -170,14 +181,21 @@ impl Observer for Thermo {
     }
 
     fn save(&self) -> Option<serde_json::Value> {
-        self.columns.save()
+        serde_json::to_value(SavedLog {
+            begun: self.begun,
+            columns: self.columns.clone(),
+        })
+        .ok()
     }
 
-    /// The lines so far; on stdout the header again if lines came before
-    /// (as LAMMPS prints one at the start of each run).
+    /// The lines so far; on stdout the header again if production had begun
+    /// (as LAMMPS prints one at the start of each run; otherwise `begin`
+    /// prints it).
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
-        self.columns.restore_json(state)?;
-        if self.stdout && !self.columns.is_empty() {
+        let saved: SavedLog = serde_json::from_value(state).map_err(|e| e.to_string())?;
+        self.columns.restore(saved.columns)?;
+        self.begun = saved.begun;
+        if self.stdout && self.begun {
             println!("{}", self.header_line());
         }
         Ok(())
