@@ -31,8 +31,8 @@
 //! to the same bits.
 //!
 //! Each frame is flushed as it is written, so a killed run leaves whole
-//! frames. A write error stops the trajectory and fails the run
-//! ([`Observer::failure`]).
+//! frames. A write error stops the trajectory (cutting off the frame it
+//! broke) and fails the run ([`Observer::failure`]).
 //!
 //! **Checkpoints.** The file is emptied when a run starts from its first
 //! step ([`Observer::start`]), not when the scene is read, and a checkpoint
@@ -242,14 +242,18 @@ impl Trajectory {
         file.seek(SeekFrom::Start(bytes)).map(|_| ())
     }
 
-    /// Keep the first error, and stop writing.
+    /// Keep the first error, and stop writing: what is still buffered is
+    /// dropped, and the file cut back (if it can be) to its last whole frame.
     fn fail(&mut self, doing: &str, e: impl std::fmt::Display) {
         self.error = Some(format!(
             "observer `{}`: {doing} {}: {e}",
             self.name,
             self.path.display()
         ));
-        self.out = None;
+        if let Some(out) = self.out.take() {
+            let (file, _unwritten) = out.into_parts();
+            let _ = file.set_len(self.bytes);
+        }
     }
 
     fn write(&mut self, s: &Sample<'_>) {
