@@ -460,7 +460,11 @@ fn bench(
         for p in &paired {
             println!("{}", bench::paired_row(p));
         }
-        return write_bench_json(json, Vec::new(), paired);
+        let file = bench::BenchFile {
+            paired,
+            ..Default::default()
+        };
+        return write_bench_json(json, &file);
     }
     let records = if let [one] = configs[..] {
         set_threads(Some(one.threads))?;
@@ -475,7 +479,13 @@ fn bench(
     }
     println!();
     print!("{}", bench::member_table(&records));
-    write_bench_json(json, records, Vec::new())
+    write_bench_json(
+        json,
+        &bench::BenchFile {
+            records,
+            ..Default::default()
+        },
+    )
 }
 
 /// `shearcell bench --cores` on the largest of `threads` (default: all cores).
@@ -491,31 +501,16 @@ fn bench_cores(threads: &[usize], json: Option<PathBuf>) -> Result<()> {
     }
     let c = cores::measure(t, cores::BURSTS, cores::ROUNDS);
     print!("{}", cores::report(&c));
-    if let Some(path) = json {
-        let file = shearcell_app::bench::BenchFile {
-            cores: Some(c),
-            ..Default::default()
-        };
-        shearcell_app::output::write_atomic(
-            &path,
-            serde_json::to_string_pretty(&file)?.as_bytes(),
-        )?;
-    }
-    Ok(())
+    let file = shearcell_app::bench::BenchFile {
+        cores: Some(c),
+        ..Default::default()
+    };
+    write_bench_json(json, &file)
 }
 
-/// Write `shearcell bench`'s records as JSON, if asked.
-fn write_bench_json(
-    json: Option<PathBuf>,
-    records: Vec<shearcell_app::bench::Record>,
-    paired: Vec<shearcell_app::bench::Paired>,
-) -> Result<()> {
+/// Write `shearcell bench`'s figures as JSON, if asked.
+fn write_bench_json(json: Option<PathBuf>, file: &shearcell_app::bench::BenchFile) -> Result<()> {
     if let Some(path) = json {
-        let file = shearcell_app::bench::BenchFile {
-            records,
-            paired,
-            ..Default::default()
-        };
         shearcell_app::output::write_atomic(
             &path,
             serde_json::to_string_pretty(&file)?.as_bytes(),

@@ -453,19 +453,44 @@ mod tests {
         (cell, p)
     }
 
-    fn frame(cell: &LeesEdwardsCell, p: &Particles, writer: FrameWriter) -> String {
-        let pairs = PairTotals::default();
-        let s = Sample {
-            step: 1200,
+    /// A sample of these particles at `step`.
+    fn sample<'a>(
+        step: u64,
+        cell: &'a LeesEdwardsCell,
+        p: &'a Particles,
+        pairs: &'a PairTotals,
+    ) -> Sample<'a> {
+        Sample {
+            step,
             time: 0.75,
             wall_seconds: 0.0,
             cell,
             particles: p,
-            pairs: &pairs,
+            pairs,
             dissipated: 0.0,
             collisions: 0,
             kinetic: Default::default(),
-        };
+        }
+    }
+
+    /// The context of the 40 spheres of [`scene`], writing into `output_dir`.
+    fn context(cell: &LeesEdwardsCell, output_dir: Option<std::path::PathBuf>) -> ObserverContext {
+        ObserverContext {
+            particles: 40,
+            volume: cell.volume(),
+            diameter: 1.0,
+            mass: 1.0,
+            material_density: 1.0,
+            shear_rate: 0.7,
+            dt: 1e-3,
+            sample_every: 10,
+            output_dir,
+        }
+    }
+
+    fn frame(cell: &LeesEdwardsCell, p: &Particles, writer: FrameWriter) -> String {
+        let pairs = PairTotals::default();
+        let s = sample(1200, cell, p, &pairs);
         let mut out = Vec::new();
         writer(&mut out, &s, &TiltedCell::of(cell)).unwrap();
         String::from_utf8(out).unwrap()
@@ -590,17 +615,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join("dump.lammpstrj");
         std::fs::write(&file, "an earlier run's frames\n").unwrap();
-        let ctx = ObserverContext {
-            particles: 40,
-            volume: cell.volume(),
-            diameter: 1.0,
-            mass: 1.0,
-            material_density: 1.0,
-            shear_rate: 0.7,
-            dt: 1e-3,
-            sample_every: 10,
-            output_dir: Some(dir.clone()),
-        };
+        let ctx = context(&cell, Some(dir.clone()));
         let spec = LammpsDumpSpec(TrajectorySpec {
             every: 100,
             file: None,
@@ -614,18 +629,7 @@ mod tests {
         dump.start();
         assert_eq!(std::fs::metadata(&file).unwrap().len(), 0);
         let pairs = PairTotals::default();
-        let sample = Sample {
-            step: 0,
-            time: 0.0,
-            wall_seconds: 0.0,
-            cell: &cell,
-            particles: &p,
-            pairs: &pairs,
-            dissipated: 0.0,
-            collisions: 0,
-            kinetic: Default::default(),
-        };
-        dump.begin(&sample);
+        dump.begin(&sample(0, &cell, &p, &pairs));
         let frame = std::fs::read_to_string(&file).unwrap();
         assert!(frame.starts_with("ITEM: TIMESTEP\n0\n"), "{frame}");
         assert_eq!(dump.save().unwrap()["bytes"], frame.len());
@@ -635,17 +639,7 @@ mod tests {
     #[test]
     fn without_an_output_folder_the_trajectory_fails_before_the_run() {
         let (cell, _) = scene(0.0);
-        let ctx = ObserverContext {
-            particles: 40,
-            volume: cell.volume(),
-            diameter: 1.0,
-            mass: 1.0,
-            material_density: 1.0,
-            shear_rate: 0.7,
-            dt: 1e-3,
-            sample_every: 10,
-            output_dir: None,
-        };
+        let ctx = context(&cell, None);
         let spec = LammpsDumpSpec(TrajectorySpec {
             every: 100,
             file: None,

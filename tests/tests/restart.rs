@@ -3,9 +3,9 @@
 //! Determinism: 1 and 2 threads give the same bits.
 
 use serde_json::Value;
-use shearcell_app::runner::{execute_prepared, summarize};
+use shearcell_app::runner::{RunOutput, execute_prepared, summarize};
 use shearcell_core::config::Scene;
-use shearcell_core::prepare::{prepare, prepare_in};
+use shearcell_core::prepare::{Prepared, prepare, prepare_in};
 use shearcell_core::run::{Checkpoint, Hooks, Resume, run_from};
 use shearcell_tests::default_scene_with;
 
@@ -22,16 +22,13 @@ fn physics(summary: &Value) -> (Value, Value, Value) {
     )
 }
 
-#[test]
-fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
-    let text = default_scene_with(&[("warmup_strain", "2.0"), ("production_strain", "6.0")]);
-    // Uninterrupted, taking a checkpoint mid-production on the way.
-    let mut p = prepare(scene(&text)).unwrap();
-    let total = p.plan.warmup_steps + p.plan.production_steps;
-    let every = total * 2 / 3;
+/// The whole run, uninterrupted, a checkpoint taken two thirds in: its
+/// output, the checkpoint and when it was taken.
+fn run_checkpointed(p: &mut Prepared) -> (RunOutput, Checkpoint, u64) {
+    let every = (p.plan.warmup_steps + p.plan.production_steps) * 2 / 3;
     let mut saved: Vec<Checkpoint> = Vec::new();
     let outcome = run_from(
-        &mut p,
+        p,
         Resume::default(),
         Hooks {
             progress: &mut |_| {},
@@ -40,15 +37,12 @@ fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
         },
     );
     assert!(outcome.aborted.is_none());
-    let whole_run = summarize(&p, &outcome);
-    let (whole, series_whole) = (whole_run.summary, whole_run.timeseries);
     assert_eq!(saved.len(), 1);
-    // The checkpoint goes through its JSON text, as on disk.
-    let cp: Checkpoint = serde_json::from_str(&serde_json::to_string(&saved[0]).unwrap()).unwrap();
-    assert_eq!(cp.steps_done, every);
-    let fresh: Scene = serde_json::from_value(cp.scene.clone()).unwrap();
-    let mut q = prepare(fresh).unwrap();
-    let at = q.restore(cp).unwrap();
+    (summarize(p, &outcome), saved.remove(0), every)
+}
+
+/// The rest of a restored run, to its end.
+fn resume(q: Prepared, at: Resume) -> RunOutput {
     let hooks = Hooks {
         progress: &mut |_| {},
         checkpoint_every: None,
@@ -56,6 +50,23 @@ fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
     };
     let resumed = execute_prepared(q, at, hooks);
     assert!(resumed.aborted.is_none());
+    resumed
+}
+
+#[test]
+fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
+    let text = default_scene_with(&[("warmup_strain", "2.0"), ("production_strain", "6.0")]);
+    // Uninterrupted, taking a checkpoint mid-production on the way.
+    let mut p = prepare(scene(&text)).unwrap();
+    let (whole_run, saved, every) = run_checkpointed(&mut p);
+    let (whole, series_whole) = (whole_run.summary, whole_run.timeseries);
+    // The checkpoint goes through its JSON text, as on disk.
+    let cp: Checkpoint = serde_json::from_str(&serde_json::to_string(&saved).unwrap()).unwrap();
+    assert_eq!(cp.steps_done, every);
+    let fresh: Scene = serde_json::from_value(cp.scene.clone()).unwrap();
+    let mut q = prepare(fresh).unwrap();
+    let at = q.restore(cp).unwrap();
+    let resumed = resume(q, at);
     assert_eq!(physics(&resumed.summary), physics(&whole));
     // The time series match too, but for the wall-clock column.
     let strip = |csv: &str| -> Vec<String> {
@@ -102,22 +113,10 @@ every = 5000
     let read = |f: &str| std::fs::read(dir.join(f)).unwrap();
     // Uninterrupted, a checkpoint two thirds in (in production) on the way.
     let mut p = prepare_in(scene(&text), Some(&dir)).unwrap();
-    let every = (p.plan.warmup_steps + p.plan.production_steps) * 2 / 3;
+    let (whole, saved, every) = run_checkpointed(&mut p);
     assert!(every > p.plan.warmup_steps);
-    let mut saved: Vec<Checkpoint> = Vec::new();
-    let outcome = run_from(
-        &mut p,
-        Resume::default(),
-        Hooks {
-            progress: &mut |_| {},
-            checkpoint_every: Some(every),
-            on_checkpoint: &mut |cp| saved.push(cp.clone()),
-        },
-    );
-    assert!(outcome.aborted.is_none());
-    let whole = summarize(&p, &outcome);
     let written = files.map(read);
-    let cp_text = serde_json::to_string(&saved[0]).unwrap();
+    let cp_text = serde_json::to_string(&saved).unwrap();
     let checkpoint = || -> Checkpoint { serde_json::from_str(&cp_text).unwrap() };
     let fresh = || -> Scene { serde_json::from_value(checkpoint().scene).unwrap() };
     // The files now hold frames from after the checkpoint too, as those of a
@@ -131,13 +130,7 @@ every = 5000
         assert!(!cut.is_empty() && cut.len() < whole.len(), "{f}");
         assert!(whole.starts_with(&cut), "{f}");
     }
-    let hooks = Hooks {
-        progress: &mut |_| {},
-        checkpoint_every: None,
-        on_checkpoint: &mut |_| {},
-    };
-    let resumed = execute_prepared(q, at, hooks);
-    assert!(resumed.aborted.is_none());
+    let resumed = resume(q, at);
     assert_eq!(files.map(read), written);
     for f in ["thermo.csv", "g_of_r.csv"] {
         assert_eq!(resumed.files[f], whole.files[f], "{f}");
