@@ -7,7 +7,7 @@
 use crate::cell::LeesEdwardsCell;
 use crate::forces::PairTotals;
 use crate::particles::Particles;
-use glam::DMat3;
+use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 use std::cell::OnceCell;
 use std::collections::BTreeMap;
@@ -33,27 +33,56 @@ pub struct Sample<'a> {
     pub dissipated: f64,
     /// Contacts begun since the start of the run.
     pub collisions: u64,
-    /// The kinetic tensor, once [`kinetic_tensor`](Self::kinetic_tensor) has
-    /// computed it (build a sample with it empty: `Default::default()`).
-    pub kinetic: OnceCell<DMat3>,
+    /// The sums over the peculiar velocities, once
+    /// [`peculiar_sums`](Self::peculiar_sums) has computed them (build a
+    /// sample with it empty: `Default::default()`).
+    pub peculiar: OnceCell<PeculiarSums>,
+}
+
+/// Sums over the particles' peculiar velocities `c_i = v_i - shear_rate y_i
+/// e_x`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PeculiarSums {
+    /// The kinetic tensor `K = sum_i m_i c_i c_i` (mass times velocity
+    /// squared; not divided by the volume).
+    pub kinetic: DMat3,
+    /// `sum_i c_i^2`, component by component (velocity squared).
+    pub squares: DVec3,
+    /// `sum_i c_i` (velocity).
+    pub sum: DVec3,
+}
+
+impl PeculiarSums {
+    /// Nothing summed yet (not `DMat3::default()`, which is the identity).
+    pub const ZERO: Self = Self {
+        kinetic: DMat3::ZERO,
+        squares: DVec3::ZERO,
+        sum: DVec3::ZERO,
+    };
 }
 
 impl Sample<'_> {
-    /// The kinetic tensor `K = sum_i m_i c_i c_i` (mass times velocity
-    /// squared; not divided by the volume), `c_i = v_i - shear_rate y_i e_x`
-    /// the peculiar velocity. One pass over the particles per sample, kept
-    /// for every observer that asks (the stress, energy, thermo and balance
-    /// observers each need it).
-    pub fn kinetic_tensor(&self) -> DMat3 {
-        *self.kinetic.get_or_init(|| {
+    /// The sums over the peculiar velocities: one pass over the particles
+    /// per sample, kept for every observer that asks (the stress, energy,
+    /// thermo and balance observers need the kinetic tensor, the velocity
+    /// observer the rest).
+    pub fn peculiar_sums(&self) -> PeculiarSums {
+        *self.peculiar.get_or_init(|| {
             let p = self.particles;
-            let mut k = DMat3::ZERO;
+            let mut s = PeculiarSums::ZERO;
             for ((r, v), m) in p.position.iter().zip(&p.velocity).zip(&p.mass) {
                 let c = self.cell.peculiar(*r, *v);
-                k += DMat3::from_cols(c * (m * c.x), c * (m * c.y), c * (m * c.z));
+                s.kinetic += DMat3::from_cols(c * (m * c.x), c * (m * c.y), c * (m * c.z));
+                s.squares += c * c;
+                s.sum += c;
             }
-            k
+            s
         })
+    }
+
+    /// The kinetic tensor of [`PeculiarSums`].
+    pub fn kinetic_tensor(&self) -> DMat3 {
+        self.peculiar_sums().kinetic
     }
 }
 
@@ -221,7 +250,6 @@ pub trait ObserverSpec: Debug + Send + Sync {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DVec3;
 
     #[test]
     fn the_kinetic_tensor_sums_mass_times_peculiar_velocities_and_is_kept() {
@@ -243,7 +271,7 @@ mod tests {
             pairs: &pairs,
             dissipated: 0.0,
             collisions: 0,
-            kinetic: Default::default(),
+            peculiar: Default::default(),
         };
         let k = s.kinetic_tensor();
         // Row a, column b: col(b)[a]. K = 3 (1, -2, 0)(1, -2, 0).
@@ -253,6 +281,10 @@ mod tests {
                 assert_eq!(k.col(b)[a], e, "K[{a}][{b}]");
             }
         }
-        assert_eq!(s.kinetic.get(), Some(&k), "kept for the next observer");
+        let sums = s.peculiar.get().expect("kept for the next observer");
+        assert_eq!(sums.kinetic, k);
+        // c = 0 and (1, -2, 0).
+        assert_eq!(sums.squares, DVec3::new(1.0, 4.0, 0.0));
+        assert_eq!(sums.sum, DVec3::new(1.0, -2.0, 0.0));
     }
 }

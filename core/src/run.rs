@@ -503,7 +503,7 @@ fn sample_of<'a>(sim: &'a dyn Simulation, start: &Instant, wall_before: f64) -> 
         pairs: sim.pairs(),
         dissipated: world.dissipated,
         collisions: world.collisions,
-        kinetic: Default::default(),
+        peculiar: Default::default(),
     }
 }
 

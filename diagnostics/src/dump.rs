@@ -469,7 +469,7 @@ mod tests {
             pairs,
             dissipated: 0.0,
             collisions: 0,
-            kinetic: Default::default(),
+            peculiar: Default::default(),
         }
     }
 

@@ -8,7 +8,6 @@
 use crate::blocking::derived;
 use crate::record::Columns;
 use serde::{Deserialize, Serialize};
-use shearcell_core::DVec3;
 use shearcell_core::observer::{Observer, ObserverContext, ObserverSpec, Report, Sample};
 
 /// Scene entry `[[observers]] type = "velocity"`.
@@ -62,15 +61,9 @@ impl Observer for VelocityObserver {
     }
 
     fn observe(&mut self, s: &Sample<'_>) {
-        let p = s.particles;
-        let (mut sq, mut sum) = (DVec3::ZERO, DVec3::ZERO);
-        for (r, v) in p.position.iter().zip(&p.velocity) {
-            let c = s.cell.peculiar(*r, *v);
-            sq += c * c;
-            sum += c;
-        }
-        let n = p.len() as f64;
-        let (sq, sum) = (sq / n, sum / n);
+        let sums = s.peculiar_sums();
+        let n = s.particles.len() as f64;
+        let (sq, sum) = (sums.squares / n, sums.sum / n);
         self.columns.push(&[sq.x, sq.y, sq.z, sum.x, sum.y, sum.z]);
     }
 

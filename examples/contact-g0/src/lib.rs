@@ -294,7 +294,7 @@ mod tests {
                 pairs: &pairs,
                 dissipated: 0.0,
                 collisions: 0,
-                kinetic: Default::default(),
+                peculiar: Default::default(),
             };
             if k == 0 {
                 obs.begin(&sample);
