@@ -318,7 +318,7 @@ fn rate(n: usize, steps: u64, seconds: f64) -> f64 {
 
 /// The `q` quantile of `v`, interpolated linearly between the two nearest
 /// of the sorted values (NaN when empty).
-fn quantile(v: &mut [f64], q: f64) -> f64 {
+pub(crate) fn quantile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() {
         return f64::NAN;

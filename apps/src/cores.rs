@@ -22,10 +22,12 @@
 //!
 //! The figures are medians over the bursts.
 
+use crate::bench::quantile;
+use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
-use shearcell_core::DVec3;
 use shearcell_core::cell::LeesEdwardsCell;
 use shearcell_core::integrate::kick_drift_rows;
+use shearcell_core::{DVec3, Rng};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -70,13 +72,8 @@ struct Columns {
 
 impl Columns {
     fn new(n: usize, cell: &LeesEdwardsCell, seed: u64) -> Self {
-        let mut s = seed | 1;
-        let mut uniform = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = Rng::seed_from_u64(seed);
+        let mut uniform = || DVec3::new(rng.random(), rng.random(), rng.random());
         let mut c = Self {
             r: Vec::with_capacity(n),
             v: Vec::with_capacity(n),
@@ -85,11 +82,10 @@ impl Columns {
             m: vec![1.0; n],
         };
         for _ in 0..n {
-            let u = DVec3::new(uniform(), uniform(), uniform());
-            c.r.push(u * cell.length);
+            c.r.push(uniform() * cell.length);
             // Slow, and nearly unforced: few spheres cross a face in the
             // probe's 16000 drifts.
-            let w = DVec3::new(uniform(), uniform(), uniform()) - 0.5;
+            let w = uniform() - 0.5;
             c.v.push(w);
             c.f.push(w * 0.01);
         }
@@ -119,8 +115,7 @@ const DT: f64 = 1e-4;
 
 /// The median of `v` (NaN when empty).
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    quantile(v, 0.5)
 }
 
 /// A spinning barrier for `members` threads; returns the next count to wait for.

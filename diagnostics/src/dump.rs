@@ -242,14 +242,19 @@ impl Trajectory {
         file.seek(SeekFrom::Start(bytes)).map(|_| ())
     }
 
-    /// Keep the first error, and stop writing: what is still buffered is
-    /// dropped, and the file cut back (if it can be) to its last whole frame.
-    fn fail(&mut self, doing: &str, e: impl std::fmt::Display) {
-        self.error = Some(format!(
+    /// The message of a trouble with the file.
+    fn trouble(&self, doing: &str, e: impl std::fmt::Display) -> String {
+        format!(
             "observer `{}`: {doing} {}: {e}",
             self.name,
             self.path.display()
-        ));
+        )
+    }
+
+    /// Keep the first error, and stop writing: what is still buffered is
+    /// dropped, and the file cut back (if it can be) to its last whole frame.
+    fn fail(&mut self, doing: &str, e: impl std::fmt::Display) {
+        self.error = Some(self.trouble(doing, e));
         if let Some(out) = self.out.take() {
             let (file, _unwritten) = out.into_parts();
             let _ = file.set_len(self.bytes);
@@ -325,25 +330,27 @@ impl Observer for Trajectory {
 
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
         let saved: Written = serde_json::from_value(state).map_err(|e| e.to_string())?;
-        let Some(out) = self.out.as_mut() else {
+        let Some(out) = self.out.as_ref() else {
             return Err(self.failure().unwrap_or_default());
         };
-        let path = self.path.display();
-        let held = out
-            .get_ref()
-            .metadata()
-            .map_err(|e| format!("observer `{}`: reading {path}: {e}", self.name))?
-            .len();
+        let held = out.get_ref().metadata().map(|m| m.len());
+        let held = held.map_err(|e| self.trouble("reading", e))?;
         if held < saved.bytes {
-            return Err(format!(
-                "observer `{}`: {path} holds {held} bytes, fewer than the {} it held at the \
-                 checkpoint: it was changed since, or the run resumes into another folder \
-                 (copy the file there, or resume without --out)",
-                self.name, saved.bytes
+            return Err(self.trouble(
+                "resuming",
+                format!(
+                    "it holds {held} bytes, fewer than the {} it held at the checkpoint: it was \
+                     changed since, or the run resumes into another folder (copy the file \
+                     there, or resume without --out)",
+                    saved.bytes
+                ),
             ));
         }
-        Self::cut_to(out, saved.bytes)
-            .map_err(|e| format!("observer `{}`: cutting {path} back: {e}", self.name))?;
+        let cut = self
+            .out
+            .as_mut()
+            .map_or(Ok(()), |out| Self::cut_to(out, saved.bytes));
+        cut.map_err(|e| self.trouble("cutting back", e))?;
         (self.frames, self.bytes) = (saved.frames, saved.bytes);
         Ok(())
     }
