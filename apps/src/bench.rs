@@ -224,6 +224,14 @@ pub struct Paired {
     /// The rounds' speed-ups (many over one): lower quartile, median, upper
     /// quartile.
     pub speedup: [f64; 3],
+    /// The rounds' gains of `threads` one-thread copies of the run stepping
+    /// at once, each on a thread of its own, over the one-thread burst: the
+    /// sum of their rates over its rate. What the host's cores allow this
+    /// workload when the threads share nothing. Quartiles.
+    pub copies: [f64; 3],
+    /// The rounds' speed-ups over those gains: how much of what the cores
+    /// allowed in a round the team got. Quartiles.
+    pub of_copies: [f64; 3],
     /// Whether both ended at the same step with the same positions and
     /// velocities, bit for bit (they start from one state and step alike).
     pub same_state: bool,
@@ -238,8 +246,11 @@ pub struct Paired {
 /// the helpers parked, and with one untimed step: a parked helper takes
 /// 1.7-2 ms to wake on this kind of machine (measured: a job of nothing
 /// after 20 ms idle). Then come the timed steps, observers sampling as in
-/// [`measure`] (without its phase clocks). Peak memory is not measured:
-/// both copies live in this process.
+/// [`measure`] (without its phase clocks). Each round has a third burst:
+/// `c.threads` one-thread copies of the run from the same state, stepping
+/// at once ([`at_once`]), whose summed rates over the one-thread burst's
+/// say what the cores allowed in that round. Peak memory is not measured:
+/// all the copies live in this process.
 pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
     if c.n < PARALLEL_MIN {
         bail!(
@@ -254,6 +265,7 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
         pool.install(|| prepared(&Config { threads, ..c }))
     };
     let (mut many, mut one) = (on(c.threads)?, on(1)?);
+    let mut copies = (0..c.threads).map(|_| on(1)).collect::<Result<Vec<_>>>()?;
     let teams = (
         one.sim.member_seconds().len(),
         many.sim.member_seconds().len(),
@@ -266,7 +278,7 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
     }
     warm_up(&mut many);
     let state = many.sim.save_state();
-    for p in [&mut one, &mut many] {
+    for p in [&mut one, &mut many].into_iter().chain(&mut copies) {
         p.sim
             .restore_state(state.clone())
             .map_err(anyhow::Error::msg)?;
@@ -278,18 +290,25 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
         timed(p, steps)
     };
     let (mut rates_one, mut rates_many, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut copies_gain, mut of_copies) = (Vec::new(), Vec::new());
     for round in 0..rounds {
-        let (t_one, t_many) = if round % 2 == 0 {
+        let (t_one, t_many, t_copies) = if round % 2 == 0 {
             let t = burst(&mut one)?;
-            (t, burst(&mut many)?)
+            let m = burst(&mut many)?;
+            (t, m, at_once(&mut copies, steps)?)
         } else {
-            let t = burst(&mut many)?;
-            (burst(&mut one)?, t)
+            let a = at_once(&mut copies, steps)?;
+            let m = burst(&mut many)?;
+            (burst(&mut one)?, m, a)
         };
         rates_one.push(rate(c.n, steps, t_one));
         rates_many.push(rate(c.n, steps, t_many));
         speedup.push(t_one / t_many);
+        let gain: f64 = t_copies.iter().map(|t| t_one / t).sum();
+        copies_gain.push(gain);
+        of_copies.push(t_one / t_many / gain);
     }
+    let quartiles = |v: &mut [f64]| [0.25, 0.5, 0.75].map(|q| quantile(v, q));
     let (a, b) = (one.sim.world(), many.sim.world());
     let bits = |v: &[DVec3]| -> Vec<[u64; 3]> {
         v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
@@ -304,10 +323,37 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
         steps_per_burst: steps,
         one_thread: quantile(&mut rates_one, 0.5),
         many_threads: quantile(&mut rates_many, 0.5),
-        speedup: [0.25, 0.5, 0.75].map(|q| quantile(&mut speedup, q)),
+        speedup: quartiles(&mut speedup),
+        copies: quartiles(&mut copies_gain),
+        of_copies: quartiles(&mut of_copies),
         same_state: a.step == b.step
             && bits(&a.particles.position) == bits(&b.particles.position)
             && bits(&a.particles.velocity) == bits(&b.particles.velocity),
+    })
+}
+
+/// Each of `copies` stepping `steps` steps on a thread of its own, all at
+/// once (after one untimed step each, as [`measure_paired`]'s bursts):
+/// their seconds.
+fn at_once(copies: &mut [Prepared], steps: u64) -> Result<Vec<f64>> {
+    std::thread::sleep(2 * SPIN);
+    let start = std::sync::Barrier::new(copies.len());
+    std::thread::scope(|scope| {
+        let threads: Vec<_> = copies
+            .iter_mut()
+            .map(|p| {
+                let start = &start;
+                scope.spawn(move || {
+                    timed(p, 1)?;
+                    start.wait();
+                    timed(p, steps)
+                })
+            })
+            .collect();
+        threads
+            .into_iter()
+            .map(|t| t.join().expect("a copy's thread panicked"))
+            .collect()
     })
 }
 
@@ -331,18 +377,17 @@ pub(crate) fn quantile(v: &mut [f64], q: f64) -> f64 {
 /// The header of the paired measurements' table.
 pub fn paired_header() -> String {
     format!(
-        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>6} {:>6} {:>14} {:>14}   speed-up: median [quartiles], \
-         same state",
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>6} {:>6} {:>14} {:>14}   speed-up: median [quartiles]; \
+         T copies at once: gain; speed-up / gain; same state",
         "N", "nu", "threads", "skin", "inner", "rounds", "steps", "1-thr p-s/s", "T-thr p-s/s"
     )
 }
 
 /// One row of the paired measurements' table.
 pub fn paired_row(p: &Paired) -> String {
-    let [low, mid, high] = p.speedup;
+    let spread = |[low, mid, high]: [f64; 3]| format!("{mid:.3} [{low:.3}, {high:.3}]");
     format!(
-        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>6} {:>6} {:>14.4e} {:>14.4e}   {mid:.3} [{low:.3}, \
-         {high:.3}], {}",
+        "{:>7} {:>5} {:>7} {:>5} {:>5} {:>6} {:>6} {:>14.4e} {:>14.4e}   {}; {}; {}; {}",
         p.n,
         p.nu,
         p.threads,
@@ -352,6 +397,9 @@ pub fn paired_row(p: &Paired) -> String {
         p.steps_per_burst,
         p.one_thread,
         p.many_threads,
+        spread(p.speedup),
+        spread(p.copies),
+        spread(p.of_copies),
         if p.same_state { "yes" } else { "NO" }
     )
 }

@@ -107,13 +107,14 @@ enum Command {
         /// run`, e.g. with longer run lengths) instead of timing anything.
         #[arg(long)]
         scene: bool,
-        /// Time one thread against each other --threads count in turns, both
-        /// from one warmed-up state in this process, and print the speed-ups
-        /// (no memory figures), instead of one child process per record
-        /// (N >= 4096: below, a team is one thread).
+        /// Time one thread against each other --threads count T in turns, both
+        /// from one warmed-up state in this process, and against T one-thread
+        /// copies stepping at once (what the cores allow), and print the
+        /// speed-ups (no memory figures), instead of one child process per
+        /// record (N >= 4096: below, a team is one thread).
         #[arg(long)]
         paired: bool,
-        /// Rounds of --paired (one burst of each per round).
+        /// Rounds of --paired (one burst of each kind per round).
         #[arg(long, default_value_t = shearcell_app::bench::PAIRED_ROUNDS)]
         rounds: usize,
         /// Instead of the scene, time the engine's kick-drift on one thread

@@ -274,11 +274,13 @@ def paired(json_path, csv_path):
         w = csv.writer(f)
         w.writerow(["n", "nu", "threads", "skin", "inner_skin", "rounds", "steps_per_burst",
                     "one_thread_psps", "many_threads_psps", "speedup_q1", "speedup_median",
-                    "speedup_q3", "same_state"])
+                    "speedup_q3", "copies_gain_q1", "copies_gain_median", "copies_gain_q3",
+                    "of_copies_q1", "of_copies_median", "of_copies_q3", "same_state"])
         for p in rows:
             w.writerow([p["n"], p["nu"], p["threads"], p["skin"], p["inner_skin"], p["rounds"],
                         p["steps_per_burst"], f'{p["one_thread"]:.6g}', f'{p["many_threads"]:.6g}',
-                        *(f"{x:.4f}" for x in p["speedup"]), p["same_state"]])
+                        *(f"{x:.4f}" for x in p["speedup"] + p["copies"] + p["of_copies"]),
+                        p["same_state"]])
 
 if __name__ == "__main__":
     what = sys.argv[1]
@@ -435,7 +437,8 @@ echo "results: $OUT/results.csv   every run: $RUNS   the cores' speeds: $CORES"
 # ---------------------------------------------------------------- paired speed-ups
 # The host's speed drifts over minutes (and one core at a time); runs minutes apart
 # compare the host as much as the code. `shearcell bench --paired` takes turns at bursts
-# of one and of T threads from one state, the order swapped every round.
+# of one and of T threads from one state, the order swapped every round, and of T
+# one-thread copies at once: what the cores allowed in that round.
 PAIRED_ROUNDS="${PAIRED_ROUNDS:-30}"
 rm -f "$OUT/paired.csv"
 paired_sizes=() paired_nus=() paired_threads=()
