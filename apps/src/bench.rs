@@ -11,7 +11,9 @@
 //! 100 steps.
 //!
 //! [`measure_paired`] (`--paired`) times one thread against many in turns
-//! from one state in one process instead, so that both see the host alike.
+//! from one state in one process instead, so that both see the host alike,
+//! and against as many one-thread copies stepping at once: what the cores
+//! allow.
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -21,6 +23,7 @@ use shearcell_core::forces::PARALLEL_MIN;
 use shearcell_core::prepare::{Prepared, prepare};
 use shearcell_core::run::{Hooks, Resume, run_from};
 use shearcell_core::team::{MemberTime, SPIN};
+use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::time::Instant;
 
 /// Binary contact time of the benchmark scene.
@@ -213,7 +216,8 @@ pub struct Paired {
     pub skin: f64,
     /// Inner-list skin in diameters.
     pub inner_skin: f64,
-    /// Rounds: one burst of each.
+    /// Rounds: one burst of each kind (one thread, `threads` threads,
+    /// `threads` one-thread copies at once).
     pub rounds: usize,
     /// Timed steps per burst.
     pub steps_per_burst: u64,
@@ -227,21 +231,24 @@ pub struct Paired {
     /// The rounds' gains of `threads` one-thread copies of the run stepping
     /// at once, each on a thread of its own, over the one-thread burst: the
     /// sum of their rates over its rate. What the host's cores allow this
-    /// workload when the threads share nothing. Quartiles.
+    /// workload when the threads share no data and wait for nothing (but a
+    /// common start). Quartiles.
     pub copies: [f64; 3],
     /// The rounds' speed-ups over those gains: how much of what the cores
     /// allowed in a round the team got. Quartiles.
     pub of_copies: [f64; 3],
-    /// Whether both ended at the same step with the same positions and
-    /// velocities, bit for bit (they start from one state and step alike).
+    /// Whether the one-thread and the many-thread runs ended at the same step
+    /// with the same positions and velocities, bit for bit (they start from
+    /// one state and step alike; the copies are not compared).
     pub same_state: bool,
 }
 
 /// `c.threads` threads against one on the benchmark scene of `c`
 /// (N >= [`PARALLEL_MIN`], below which both would run on one thread).
 ///
-/// Both copies start from one warmed-up state (warmed on `c.threads`), then
-/// take turns at bursts, the order swapped every round. Each burst starts
+/// The one-thread and the many-thread runs start from one warmed-up state
+/// (warmed on `c.threads`), then take turns at bursts, the order reversed
+/// every round. Each burst starts
 /// after a rest longer than the helpers' spin, so that every burst finds
 /// the helpers parked, and with one untimed step: a parked helper takes
 /// 1.7-2 ms to wake on this kind of machine (measured: a job of nothing
@@ -333,8 +340,10 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
 }
 
 /// Each of `copies` stepping `steps` steps on a thread of its own, all at
-/// once (after one untimed step each, as [`measure_paired`]'s bursts):
-/// their seconds.
+/// once (after one untimed step each, as [`measure_paired`]'s bursts, and a
+/// common start barrier): their seconds. The copy that finishes last steps
+/// its last stretch alone, which flatters the gain a little when their
+/// speeds differ.
 fn at_once(copies: &mut [Prepared], steps: u64) -> Result<Vec<f64>> {
     std::thread::sleep(2 * SPIN);
     let start = std::sync::Barrier::new(copies.len());
@@ -344,8 +353,11 @@ fn at_once(copies: &mut [Prepared], steps: u64) -> Result<Vec<f64>> {
             .map(|p| {
                 let start = &start;
                 scope.spawn(move || {
-                    timed(p, 1)?;
+                    // Every copy reaches the barrier, also one that failed
+                    // or panicked.
+                    let first = catch_unwind(AssertUnwindSafe(|| timed(p, 1)));
                     start.wait();
+                    first.unwrap_or_else(|e| resume_unwind(e))?;
                     timed(p, steps)
                 })
             })

@@ -107,11 +107,12 @@ enum Command {
         /// run`, e.g. with longer run lengths) instead of timing anything.
         #[arg(long)]
         scene: bool,
-        /// Time one thread against each other --threads count T in turns, both
-        /// from one warmed-up state in this process, and against T one-thread
-        /// copies stepping at once (what the cores allow), and print the
-        /// speed-ups (no memory figures), instead of one child process per
-        /// record (N >= 4096: below, a team is one thread).
+        /// Time one thread against each other --threads count T in turns from
+        /// one warmed-up state in this process, with a third burst per round
+        /// of T one-thread copies stepping at once (what the cores allow);
+        /// print the speed-ups, the copies' gain and the speed-up over it (no
+        /// memory figures), instead of one child process per record
+        /// (N >= 4096: below, a team is one thread).
         #[arg(long)]
         paired: bool,
         /// Rounds of --paired (one burst of each kind per round).

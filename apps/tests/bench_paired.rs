@@ -41,6 +41,17 @@ fn paired_bursts_of_one_and_two_threads_end_in_the_same_state() {
     assert_eq!(p["same_state"], true, "{p}");
     let rates = [&p["one_thread"], &p["many_threads"]].map(|r| r.as_f64().unwrap());
     assert!(rates.iter().all(|&r| r > 0.0 && r.is_finite()), "{p}");
+    // The copies' gain, and the speed-up over it, as quartiles.
+    for key in ["speedup", "copies", "of_copies"] {
+        let q: Vec<f64> = p[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert!(q.len() == 3 && q[0] <= q[1] && q[1] <= q[2], "{key}: {p}");
+        assert!(q.iter().all(|&x| x > 0.0 && x.is_finite()), "{key}: {p}");
+    }
 }
 
 #[test]

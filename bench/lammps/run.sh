@@ -23,15 +23,17 @@
 #                Debian's lammps is installed with apt-get if none is found)
 #   PAIRED_ROUNDS  rounds of `shearcell bench --paired` at the cube N >= 4096 of SIZES after
 #                the main runs: one thread against each THREADS count above 1 in turns, in
-#                one process, so that both see the same host (default 30; 0 = skip)
+#                one process, so that both see the same host, and against T one-thread
+#                copies stepping at once: what the cores allow (default 30; 0 = skip)
 #   SKIP_BUILD=1 do not run cargo build --release
 #   SHEARCELL    shearcell executable (default ${CARGO_TARGET_DIR:-<repo>/target}/release/shearcell)
 #   SHEARCELL_ARGS  extra arguments for `shearcell bench`
 #
 # Output: a table on stdout, DIR/results.csv (medians, one row per (N, nu, threads), with
 # each code's speed-up over its own one-thread rate) and DIR/runs.csv (every run of both
-# codes), DIR/cores.csv (`shearcell bench --cores` after each many-thread run) and, with PAIRED_ROUNDS > 0, a second table and DIR/paired.csv (shearcell's paired
-# speed-ups; its JSON and log in DIR/work). DIR defaults to this script's folder.
+# codes), DIR/cores.csv (`shearcell bench --cores` after each many-thread run) and, with
+# PAIRED_ROUNDS > 0, a second table and DIR/paired.csv (shearcell's paired speed-ups, the
+# copies' gain and the speed-up over it; its JSON and log in DIR/work). DIR defaults to this script's folder.
 set -euo pipefail
 
 # shellcheck source=../args.sh
