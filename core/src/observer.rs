@@ -202,6 +202,9 @@ pub trait Observer: Send {
     fn save(&self) -> Option<serde_json::Value> {
         None
     }
+    /// A resume was refused: undo what building this observer left behind
+    /// (a trajectory removes the file it made, if it made one).
+    fn abandon(&mut self) {}
     /// Continue from a state written by [`save`](Self::save).
     fn restore(&mut self, _state: serde_json::Value) -> Result<(), String> {
         Err(format!(

@@ -201,21 +201,36 @@ pub struct Resume {
 }
 
 impl Prepared {
-    /// Load a checkpoint's state into this freshly prepared scene.
+    /// Load a checkpoint's state into this freshly prepared scene. If that
+    /// is refused, the observers undo what building them left behind
+    /// ([`Observer::abandon`]).
     pub fn restore(&mut self, cp: Checkpoint) -> Result<Resume, String> {
-        self.sim.restore_state(cp.engine)?;
-        if cp.observers.len() != self.observers.len() {
-            return Err("the checkpoint's observers do not match the scene's".into());
+        let restored = self.restore_parts(cp.engine, cp.observers);
+        if restored.is_err() {
+            self.observers.iter_mut().for_each(|o| o.abandon());
         }
-        for (o, state) in self.observers.iter_mut().zip(cp.observers) {
-            o.restore(state)?;
-        }
+        restored?;
         Ok(Resume {
             steps_done: cp.steps_done,
             production_start: cp.production_start,
             wall_seconds: cp.wall_seconds,
             runaway: cp.runaway,
         })
+    }
+
+    fn restore_parts(
+        &mut self,
+        engine: serde_json::Value,
+        observers: Vec<serde_json::Value>,
+    ) -> Result<(), String> {
+        self.sim.restore_state(engine)?;
+        if observers.len() != self.observers.len() {
+            return Err("the checkpoint's observers do not match the scene's".into());
+        }
+        for (o, state) in self.observers.iter_mut().zip(observers) {
+            o.restore(state)?;
+        }
+        Ok(())
     }
 
     /// The whole run's state, for `--checkpoint-every`.

@@ -160,6 +160,8 @@ pub struct Trajectory {
     frames: u64,
     /// The file's length after the last whole frame.
     bytes: u64,
+    /// Whether opening made the file (it was not there before).
+    made: bool,
     error: Option<String>,
 }
 
@@ -187,6 +189,7 @@ impl Trajectory {
             .as_deref()
             .unwrap_or(Path::new(""))
             .join(file);
+        let made = !path.exists();
         let opened = Self::create(name, spec.every, file, ctx.output_dir.as_deref());
         let (out, error) = match opened {
             Ok(out) => (Some(out), None),
@@ -200,6 +203,7 @@ impl Trajectory {
             frame,
             frames: 0,
             bytes: 0,
+            made,
             error,
         }
     }
@@ -326,6 +330,13 @@ impl Observer for Trajectory {
             bytes: self.bytes,
         })
         .ok()
+    }
+
+    fn abandon(&mut self) {
+        if self.made {
+            self.out = None;
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {

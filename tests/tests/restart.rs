@@ -143,6 +143,16 @@ every = 5000
     let mut r = prepare_in(fresh(), Some(&dir)).unwrap();
     let why = r.restore(checkpoint()).err().unwrap();
     assert!(why.contains("fewer than"), "{why}");
+    assert!(dir.join(files[0]).exists());
+    // Resumed into another folder, without the trajectories: refused, and
+    // the files the observers made there are gone again.
+    let elsewhere = dir.join("elsewhere");
+    let mut r = prepare_in(fresh(), Some(&elsewhere)).unwrap();
+    let why = r.restore(checkpoint()).err().unwrap();
+    assert!(why.contains("another folder"), "{why}");
+    for f in files {
+        assert!(!elsewhere.join(f).exists(), "{f}: {why}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
