@@ -15,6 +15,9 @@
 #   B=REV        the second build (default: the working tree)
 #   N=8000 NU=0.5 THREADS=2 ROUNDS=100
 set -euo pipefail
+# One block, parsed whole before it runs: an edit of this file while it runs (bash
+# reads a script as it goes) cannot change or break the running invocation.
+{
 source "$(dirname "${BASH_SOURCE[0]}")/../args.sh"
 bench_args "$@"
 A="${A:-HEAD}"
@@ -50,3 +53,5 @@ cargo run --release --quiet --manifest-path "$ROOT/Cargo.toml" -- \
     bench --scene --n "$N" --nu "$NU" > "$SRC/scene.toml"
 echo "A = ${A}, B = ${B:-working tree}"
 "$SRC/target/release/shearcell-ab" "$SRC/scene.toml" "$THREADS" "$ROUNDS" | tee -a "$WORK/ab.log"
+exit
+}

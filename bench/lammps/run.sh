@@ -35,6 +35,9 @@
 # PAIRED_ROUNDS > 0, a second table and DIR/paired.csv (shearcell's paired speed-ups, the
 # copies' gain and the speed-up over it; its JSON and log in DIR/work). DIR defaults to this script's folder.
 set -euo pipefail
+# One block, parsed whole before it runs: an edit of this file while it runs (bash
+# reads a script as it goes) cannot change or break the running invocation.
+{
 
 # shellcheck source=../args.sh
 source "$(dirname "${BASH_SOURCE[0]}")/../args.sh"
@@ -474,3 +477,5 @@ if [ "$HAVE_SC" = 1 ] && [ "$PAIRED_ROUNDS" -gt 0 ]; then
         fi
     fi
 fi
+exit
+}

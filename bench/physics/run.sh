@@ -30,6 +30,9 @@
 # and built in REF_DIR. Exit status 1 if some |z| > 4 or if this checkout's runs on
 # different thread counts are not the same to the bit.
 set -euo pipefail
+# One block, parsed whole before it runs: an edit of this file while it runs (bash
+# reads a script as it goes) cannot change or break the running invocation.
+{
 
 # shellcheck source=../args.sh
 source "$(dirname "${BASH_SOURCE[0]}")/../args.sh"
@@ -115,3 +118,5 @@ done
 
 python3 "$HERE/compare.py" "$WORK" "$OUT/results.csv" "$HEAD_REV" "$REF_REV" \
     "${SEED_LIST[*]}" "${THREAD_LIST[*]}" "${CASES[@]}"
+exit
+}
