@@ -255,7 +255,7 @@ pub struct Paired {
 /// after 20 ms idle). Then come the timed steps, observers sampling as in
 /// [`measure`] (without its phase clocks). Each round has a third burst:
 /// `c.threads` one-thread copies of the run from the same state, stepping
-/// at once ([`at_once`]), whose summed rates over the one-thread burst's
+/// at once, whose summed rates over the one-thread burst's
 /// say what the cores allowed in that round. Peak memory is not measured:
 /// all the copies live in this process.
 pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
