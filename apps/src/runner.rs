@@ -77,7 +77,7 @@ pub fn execute_in(
 pub struct RunOutput {
     /// `summary.json` (with `"complete": false` and the reason when stopped early).
     pub summary: Value,
-    /// `timeseries.csv`.
+    /// `timeseries.csv` (empty when no observer keeps a series: not written).
     pub timeseries: String,
     /// The observers' own small files ([`Report::files`](shearcell_core::observer::Report::files)), by file name.
     pub files: BTreeMap<String, String>,
@@ -282,12 +282,23 @@ pub fn load_checkpoint(dir: &Path, out: &Path) -> Result<(Prepared, Resume)> {
     Ok((prepared, at))
 }
 
-/// Write `summary.json` and `timeseries.csv` into `dir`.
+/// Write `summary.json` and `timeseries.csv` into `dir` (the latter only
+/// when `timeseries` is not empty).
 pub fn write_outputs(dir: &Path, summary: &Value, timeseries: &str) -> Result<()> {
     write_atomic(
         &dir.join("summary.json"),
         serde_json::to_string_pretty(summary)?.as_bytes(),
     )?;
-    write_atomic(&dir.join("timeseries.csv"), timeseries.as_bytes())?;
-    Ok(())
+    let series = dir.join("timeseries.csv");
+    if !timeseries.is_empty() {
+        return write_atomic(&series, timeseries.as_bytes());
+    }
+    // No observer keeps a series: no file (and none left from an earlier
+    // run into this folder), rather than an empty one.
+    match std::fs::remove_file(&series) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("removing {}", series.display()))
+        }
+        _ => Ok(()),
+    }
 }
