@@ -593,7 +593,7 @@ mod tests {
     use crate::initial::thermal_velocities;
     use crate::law::{PairForce, PairState};
     use crate::neighbour::as_held;
-    use glam::DVec3;
+    use glam::{DMat3, DVec3};
 
     /// A linear spring with a one-value history, enough to drive a dense
     /// sheared packing.
@@ -750,6 +750,65 @@ mod tests {
             Engine::new(Spring, World::new(p, cell), 1e-4, (0.3, 0.02), None).expect("fits");
         e.team = Team::new(members);
         e
+    }
+
+    /// The virial `sum_pairs r_ij (x) F_ij` summed directly over every pair
+    /// of spheres that overlap (the test spring's force).
+    fn direct_virial(e: &Engine<Spring>) -> DMat3 {
+        let w = e.world();
+        let r = &w.particles.position;
+        let mut sum = DMat3::ZERO;
+        for i in 0..r.len() {
+            for j in i + 1..r.len() {
+                let (d, _) = w.cell.minimum_image(r[i] - r[j]);
+                let overlap = 1.0 - d.length();
+                if overlap > 0.0 {
+                    let f = d * (1.6e5 * overlap / d.length());
+                    sum += DMat3::from_cols(d * f.x, d * f.y, d * f.z);
+                }
+            }
+        }
+        sum
+    }
+
+    #[test]
+    fn the_virial_is_the_sum_of_r_ij_times_f_ij_over_touching_pairs() {
+        // Two spheres apart: no pair force, so no virial (the sums must start
+        // from the zero tensor: glam's `DMat3::default()` is the identity).
+        let cell = LeesEdwardsCell::new(DVec3::splat(10.0), 0.0);
+        let mut p = Particles::uniform(2, 1.0, 1.0);
+        p.position = vec![DVec3::new(2.0, 5.0, 5.0), DVec3::new(7.0, 5.0, 5.0)];
+        let e = Engine::new(Spring, World::new(p, cell.clone()), 1e-4, (0.3, 0.02), None).unwrap();
+        assert_eq!(e.pairs().virial, DMat3::ZERO);
+        // Touching along x, 0.1 deep: r_ij = -0.9 x, F_ij = -1.6e4 x.
+        let mut p = Particles::uniform(2, 1.0, 1.0);
+        p.position = vec![DVec3::new(2.0, 5.0, 5.0), DVec3::new(2.9, 5.0, 5.0)];
+        let e = Engine::new(Spring, World::new(p, cell), 1e-4, (0.3, 0.02), None).unwrap();
+        let v = e.pairs().virial;
+        assert!((v.x_axis.x - 0.9 * 1.6e4).abs() < 1e-6, "{v}");
+        assert_eq!(
+            [v.y_axis.x, v.z_axis.x, v.x_axis.y, v.y_axis.y],
+            [0.0; 4],
+            "{v}"
+        );
+        // A dense sheared packing of several chunks, on one and on two
+        // threads, after some steps: against the direct sum.
+        for members in [1, 2] {
+            let mut e = dense_sheared_large(members);
+            for _ in 0..40 {
+                e.step(false);
+            }
+            e.step(true);
+            let (tallied, direct) = (e.pairs().virial, direct_virial(&e));
+            let scale = direct.x_axis.x.abs();
+            assert!(scale > 0.0);
+            for (a, b) in tallied.to_cols_array().iter().zip(direct.to_cols_array()) {
+                assert!(
+                    (a - b).abs() < 1e-9 * scale,
+                    "{members}: {tallied} against {direct}"
+                );
+            }
+        }
     }
 
     /// Everything a step changes, as bits.

@@ -14,7 +14,7 @@ use std::ops::Range;
 use std::sync::Mutex;
 
 /// Sums over pairs from one force evaluation.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PairTotals {
     /// Energy dissipated by all pairs in this evaluation.
     pub dissipated: f64,
@@ -29,6 +29,21 @@ pub struct PairTotals {
     /// The largest overlap over all pairs in range, and the pair (every step:
     /// the run-time guards read it).
     pub max_overlap: (f64, u32, u32),
+}
+
+impl Default for PairTotals {
+    /// The sums of no pairs: all zero (not derived: glam's `DMat3::default()`
+    /// is the identity).
+    fn default() -> Self {
+        Self {
+            dissipated: 0.0,
+            new_contacts: 0,
+            virial: DMat3::ZERO,
+            stored_energy: 0.0,
+            active_pairs: 0,
+            max_overlap: (0.0, 0, 0),
+        }
+    }
 }
 
 impl PairTotals {
