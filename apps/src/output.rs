@@ -18,17 +18,40 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// The report's per-sample series as CSV: `time` first, then every other
-/// column of the same length in name order.
-pub fn timeseries_csv(report: &Report) -> String {
-    let Some(time) = report.series.get("time") else {
-        return String::new();
-    };
-    let columns: Vec<(&String, &Vec<f64>)> = report
+/// A named series of the report.
+type Series<'a> = (&'a String, &'a Vec<f64>);
+
+/// The report's series that go into `timeseries.csv`, `time` first (the
+/// `stress` observer's sample times), then those of the same length in name
+/// order; and the names of the others (sampled at another interval; all of
+/// them when there is no `time`).
+fn rows_and_left_out(report: &Report) -> (Option<&Vec<f64>>, Vec<Series<'_>>, Vec<&str>) {
+    let time = report.series.get("time");
+    let (mut kept, mut left) = (Vec::new(), Vec::new());
+    for (name, s) in report
         .series
         .iter()
-        .filter(|(name, s)| name.as_str() != "time" && s.len() == time.len())
-        .collect();
+        .filter(|(name, _)| name.as_str() != "time")
+    {
+        match time {
+            Some(t) if t.len() == s.len() => kept.push((name, s)),
+            _ => left.push(name.as_str()),
+        }
+    }
+    (time, kept, left)
+}
+
+/// The series [`timeseries_csv`] leaves out (see there).
+pub fn left_out(report: &Report) -> Vec<&str> {
+    rows_and_left_out(report).2
+}
+
+/// The report's per-sample series as CSV: `time` first, then every other
+/// column of the same length in name order (empty without a `time`).
+pub fn timeseries_csv(report: &Report) -> String {
+    let (Some(time), columns, _) = rows_and_left_out(report) else {
+        return String::new();
+    };
     let mut out = String::from("time");
     for (name, _) in &columns {
         out.push(',');
@@ -43,4 +66,29 @@ pub fn timeseries_csv(report: &Report) -> String {
         out.push('\n');
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(series: &[(&str, usize)]) -> Report {
+        let mut r = Report::default();
+        for &(name, len) in series {
+            r.series
+                .insert(name.into(), (0..len).map(|k| k as f64).collect());
+        }
+        r
+    }
+
+    #[test]
+    fn the_csv_holds_the_series_of_times_length_and_the_rest_are_named() {
+        let r = report(&[("time", 3), ("p", 3), ("e", 2)]);
+        assert_eq!(timeseries_csv(&r), "time,p\n0,0\n1,1\n2,2\n");
+        assert_eq!(left_out(&r), ["e"]);
+        let r = report(&[("e", 2), ("v", 2)]);
+        assert_eq!(timeseries_csv(&r), "");
+        assert_eq!(left_out(&r), ["e", "v"]);
+        assert!(left_out(&report(&[("time", 1), ("p", 1)])).is_empty());
+    }
 }

@@ -1,6 +1,6 @@
 //! Run one scene: prepare, step with progress, gather the summary, write files.
 
-use crate::output::{timeseries_csv, write_atomic};
+use crate::output::{left_out, timeseries_csv, write_atomic};
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use shearcell_core::config::Scene;
@@ -77,7 +77,7 @@ pub fn execute_in(
 pub struct RunOutput {
     /// `summary.json` (with `"complete": false` and the reason when stopped early).
     pub summary: Value,
-    /// `timeseries.csv` (empty when no observer keeps a series: not written).
+    /// `timeseries.csv` (empty without a `stress` observer: not written).
     pub timeseries: String,
     /// The observers' own small files ([`Report::files`](shearcell_core::observer::Report::files)), by file name.
     pub files: BTreeMap<String, String>,
@@ -181,6 +181,18 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
             "g0": t.g0,
         });
     }
+    let left = left_out(&rep);
+    if !left.is_empty() {
+        tracing::warn!(
+            "timeseries.csv leaves out {}: {}",
+            left.join(", "),
+            if rep.series.contains_key("time") {
+                "sampled at another interval than the stress observer's"
+            } else {
+                "no stress observer records the sample times"
+            }
+        );
+    }
     RunOutput {
         timeseries: timeseries_csv(&rep),
         files: std::mem::take(&mut rep.files),
@@ -248,12 +260,17 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
 /// there, which would otherwise resume that run over this one's files.
 pub fn remove_stale_checkpoint(dir: &Path) -> Result<()> {
     let path = dir.join(CHECKPOINT_FILE);
-    match std::fs::remove_file(&path) {
-        Ok(()) => {
-            tracing::warn!("removed {} (of an earlier run)", path.display());
-            Ok(())
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+    if remove_if_present(&path)? {
+        tracing::warn!("removed {} (of an earlier run)", path.display());
+    }
+    Ok(())
+}
+
+/// Remove `path` if it is there; whether it was.
+fn remove_if_present(path: &Path) -> Result<bool> {
+    match std::fs::remove_file(path) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
         Err(e) => Err(e).with_context(|| format!("removing {}", path.display())),
     }
 }
@@ -293,12 +310,7 @@ pub fn write_outputs(dir: &Path, summary: &Value, timeseries: &str) -> Result<()
     if !timeseries.is_empty() {
         return write_atomic(&series, timeseries.as_bytes());
     }
-    // No observer keeps a series: no file (and none left from an earlier
-    // run into this folder), rather than an empty one.
-    match std::fs::remove_file(&series) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            Err(e).with_context(|| format!("removing {}", series.display()))
-        }
-        _ => Ok(()),
-    }
+    // No series to write: no file (and none left from an earlier run into
+    // this folder), rather than an empty one.
+    remove_if_present(&series).map(|_| ())
 }

@@ -36,3 +36,33 @@ fn a_scene_without_series_writes_no_timeseries_and_removes_a_stale_one() {
     assert!(frames > 0);
     assert!(!stale, "timeseries.csv is left from an earlier run");
 }
+
+#[test]
+fn the_default_observers_write_a_timeseries_with_a_header_and_a_row_per_sample() {
+    let dir = std::env::temp_dir().join(format!("shearcell-series-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = include_str!("../../scenes/default.toml")
+        .replace("warmup_strain = 20.0", "warmup_strain = 0.5")
+        .replace("production_strain = 100.0", "production_strain = 1.0");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("out");
+    let status = shearcell()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .arg(&scene)
+        .status()
+        .unwrap();
+    let series = std::fs::read_to_string(out.join("timeseries.csv"));
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(status.success());
+    let series = series.unwrap();
+    let mut lines = series.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[0], "time");
+    assert!(header.contains(&"stress_xy"), "{header:?}");
+    let rows: Vec<&str> = lines.collect();
+    assert!(rows.len() > 10, "{} rows", rows.len());
+    assert!(rows.iter().all(|r| r.split(',').count() == header.len()));
+}
