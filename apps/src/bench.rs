@@ -237,9 +237,9 @@ pub struct Paired {
     /// The rounds' speed-ups over those gains: how much of what the cores
     /// allowed in a round the team got. Quartiles.
     pub of_copies: [f64; 3],
-    /// Whether the one-thread and the many-thread runs ended at the same step
-    /// with the same positions and velocities, bit for bit (they start from
-    /// one state and step alike; the copies are not compared).
+    /// Whether the one-thread run, the many-thread run and the copies all
+    /// ended at the same step with the same positions and velocities, bit for
+    /// bit (they start from one state and take the same steps).
     pub same_state: bool,
 }
 
@@ -316,10 +316,18 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
         of_copies.push(t_one / t_many / gain);
     }
     let quartiles = |v: &mut [f64]| [0.25, 0.5, 0.75].map(|q| quantile(v, q));
-    let (a, b) = (one.sim.world(), many.sim.world());
-    let bits = |v: &[DVec3]| -> Vec<[u64; 3]> {
-        v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
+    let bits = |p: &Prepared| {
+        let w = p.sim.world();
+        let bits = |v: &[DVec3]| -> Vec<[u64; 3]> {
+            v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
+        };
+        (
+            w.step,
+            bits(&w.particles.position),
+            bits(&w.particles.velocity),
+        )
     };
+    let state = bits(&one);
     Ok(Paired {
         n: c.n,
         nu: c.nu,
@@ -333,9 +341,9 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
         speedup: quartiles(&mut speedup),
         copies: quartiles(&mut copies_gain),
         of_copies: quartiles(&mut of_copies),
-        same_state: a.step == b.step
-            && bits(&a.particles.position) == bits(&b.particles.position)
-            && bits(&a.particles.velocity) == bits(&b.particles.velocity),
+        same_state: std::iter::once(&many)
+            .chain(&copies)
+            .all(|p| bits(p) == state),
     })
 }
 

@@ -202,8 +202,10 @@ pub trait Observer: Send {
     fn save(&self) -> Option<serde_json::Value> {
         None
     }
-    /// A resume was refused: undo what building this observer left behind
-    /// (a trajectory removes the file it made, if it made one).
+    /// The run this observer was built for was refused (another observer
+    /// could not be built, or a resume could not be restored): undo what
+    /// building it left behind (a trajectory removes the file it made, if it
+    /// made one; the observer then reports a failure).
     fn abandon(&mut self) {}
     /// Continue from a state written by [`save`](Self::save).
     fn restore(&mut self, _state: serde_json::Value) -> Result<(), String> {

@@ -144,7 +144,7 @@ pub fn prepare_in(scene: Scene, output_dir: Option<&Path>) -> Result<Prepared, C
         max_overlap,
         runaway_window_steps,
     };
-    let observers: Vec<Box<dyn Observer>> = if scene.observers.is_empty() {
+    let mut observers: Vec<Box<dyn Observer>> = if scene.observers.is_empty() {
         default_observers()?
             .iter()
             .map(|o| o.build(&context))
@@ -153,6 +153,7 @@ pub fn prepare_in(scene: Scene, output_dir: Option<&Path>) -> Result<Prepared, C
         scene.observers.iter().map(|o| o.build(&context)).collect()
     };
     if let Some(why) = observers.iter().find_map(|o| o.failure()) {
+        observers.iter_mut().for_each(|o| o.abandon());
         return Err(ConfigError::Unrunnable(why));
     }
     Ok(Prepared {

@@ -189,12 +189,13 @@ impl Trajectory {
             .as_deref()
             .unwrap_or(Path::new(""))
             .join(file);
-        let made = !path.exists();
+        let there = path.exists();
         let opened = Self::create(name, spec.every, file, ctx.output_dir.as_deref());
         let (out, error) = match opened {
             Ok(out) => (Some(out), None),
             Err(e) => (None, Some(e)),
         };
+        let made = out.is_some() && !there;
         Self {
             name,
             every: spec.every.max(1),
@@ -336,6 +337,7 @@ impl Observer for Trajectory {
         if self.made {
             self.out = None;
             let _ = std::fs::remove_file(&self.path);
+            self.error = Some(self.trouble("removed", "the run it was made for was refused"));
         }
     }
 

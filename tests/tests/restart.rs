@@ -143,7 +143,9 @@ every = 5000
     let mut r = prepare_in(fresh(), Some(&dir)).unwrap();
     let why = r.restore(checkpoint()).err().unwrap();
     assert!(why.contains("fewer than"), "{why}");
-    assert!(dir.join(files[0]).exists());
+    // Files that were there before are left as they were.
+    assert_eq!(read(files[0]), b"ITEM: TIMESTEP\n");
+    assert_eq!(read(files[1]), written[1]);
     // Resumed into another folder, without the trajectories: refused, and
     // the files the observers made there are gone again.
     let elsewhere = dir.join("elsewhere");
