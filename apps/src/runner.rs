@@ -173,7 +173,8 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
             "model": "Lun et al. (1984), Carnahan-Starling g0",
             "restitution": e,
             "p_yy_reduced": t.p_yy_reduced,
-            "p_xy_reduced": t.p_xy_reduced,
+            // Signed as the measured p_xy* (negative in this shear).
+            "p_xy_reduced": -t.p_xy_reduced,
             "pressure_reduced": t.pressure_reduced,
             "friction_ratio": t.friction_ratio,
             "velocity_ratio": t.velocity_ratio,

@@ -90,7 +90,6 @@ pub fn render(summary: &Value) -> String {
         let Some(e) = q.get(*name) else { continue };
         let mut line = format!("{label:<28} {:>26}", estimate(e, &mut marked));
         if let Some(t) = theory.get(*key).and_then(Value::as_f64) {
-            let t = if *name == "p_xy_reduced" { -t } else { t };
             let _ = write!(line, "   {t:>10.4}");
         }
         let _ = writeln!(out, "{line}");

@@ -38,7 +38,7 @@ fn a_scene_without_series_writes_no_timeseries_and_removes_a_stale_one() {
 }
 
 #[test]
-fn the_default_observers_write_a_timeseries_with_a_header_and_a_row_per_sample() {
+fn the_default_observers_write_a_timeseries_and_a_summary_whose_theory_has_the_measured_signs() {
     let dir = std::env::temp_dir().join(format!("shearcell-series-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -55,8 +55,16 @@ fn the_default_observers_write_a_timeseries_with_a_header_and_a_row_per_sample()
         .status()
         .unwrap();
     let series = std::fs::read_to_string(out.join("timeseries.csv"));
+    let summary = std::fs::read_to_string(out.join("summary.json"));
     std::fs::remove_dir_all(&dir).unwrap();
     assert!(status.success());
+    // The theory's p_xy* has the sign of the measured one (negative here).
+    let summary: serde_json::Value = serde_json::from_str(&summary.unwrap()).unwrap();
+    let measured = summary["quantities"]["p_xy_reduced"]["mean"]
+        .as_f64()
+        .unwrap();
+    let theory = summary["theory"]["p_xy_reduced"].as_f64().unwrap();
+    assert!(measured < 0.0 && theory < 0.0, "{measured} {theory}");
     let series = series.unwrap();
     let mut lines = series.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
