@@ -225,7 +225,9 @@ fn rigid_limit(p: &Prepared, summary: &Value) -> Value {
              raise law.k1 (or lower the shear rate) for rigid-sphere results"
         ));
     }
-    if let Some(x) = overlap.filter(|&x| x > RIGID_OVERLAP) {
+    // A law without a contact time (a soft potential, as Hoover's r^-12) is
+    // not meant to be rigid: its overlaps are no warning.
+    if let Some(x) = overlap.filter(|&x| t_c.is_some() && x > RIGID_OVERLAP) {
         warnings.push(format!(
             "largest overlap {x:.3} diameters > {RIGID_OVERLAP}: the spheres are soft here; raise law.k1 for rigid-sphere results"
         ));
@@ -237,7 +239,8 @@ fn rigid_limit(p: &Prepared, summary: &Value) -> Value {
         "shear_rate_times_contact_time": gdot_tc,
         "largest_overlap_over_diameter": overlap,
         "time_fraction_in_contact": contact_fraction,
-        "rigid": warnings.is_empty(),
+        // Null for a law without a contact time: no rigid limit to be near.
+        "rigid": t_c.map(|_| warnings.is_empty()),
         "warnings": warnings,
     })
 }
