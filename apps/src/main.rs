@@ -34,7 +34,7 @@ enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write a checkpoint (checkpoint.json in the output folder) every N steps.
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         checkpoint_every: Option<u64>,
         /// Continue the run whose checkpoint is in DIR (writes into DIR unless
         /// --out; a trajectory is continued in the folder written into).
@@ -130,7 +130,7 @@ enum Command {
 enum CheckWhat {
     /// Run the matrix of stiff and extreme scenes; print it and write stability.csv.
     Stability {
-        /// Output folder (default out/stability/).
+        /// Output folder.
         #[arg(long, default_value = "out/stability")]
         out: PathBuf,
         /// Also the error against time step (10 to 200 steps per contact).
@@ -165,6 +165,8 @@ fn init_logging(verbose: u8) {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        // No colour codes in a log piped to a file.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
 }
 
@@ -267,6 +269,9 @@ fn run(
     checkpoint_every: Option<u64>,
     resume: Option<PathBuf>,
 ) -> Result<()> {
+    if let Some(dir) = out.as_deref().filter(|d| d.exists() && !d.is_dir()) {
+        anyhow::bail!("--out {}: is a file, not a folder", dir.display());
+    }
     let (prepared, at, dir) = match &resume {
         Some(dir) => {
             let out = out.unwrap_or_else(|| dir.clone());

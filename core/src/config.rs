@@ -235,8 +235,19 @@ impl RunSettings {
 }
 
 impl Scene {
-    /// Parse a scene from TOML text.
+    /// Parse a scene from TOML text; its name must be a plain folder name
+    /// (the default output folder is `out/<name>/`).
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))
+        let scene: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let n = scene.name.as_str();
+        if n.is_empty() || n == "." || n == ".." || n.contains(['/', '\\']) {
+            return Err(ConfigError::invalid(
+                "name",
+                format!("{n:?}"),
+                "a plain folder name (not empty, `.` or `..`, no `/` or `\\`): the default output \
+                 folder is out/<name>/",
+            ));
+        }
+        Ok(scene)
     }
 }
