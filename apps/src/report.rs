@@ -606,19 +606,23 @@ fn slope_section(md: &mut String, study: &Study, slopes: &[Slope]) {
         md,
         "## Slope of ln P against ln gdot (Fig. 1)\n\nWeighted least squares over the shear \
          rates, weights 1/(stderr(P)/P)^2; the error is the slope's standard error from the \
-         points' errors, chi2/dof the fit's reduced chi-squared (1 degree of freedom with 3 \
-         rates). The paper: 2.0 for nu = 0.1-0.5, lower at high nu, higher at nu = 0.025.\n\n\
+         points' errors, chi2/dof the fit's reduced chi-squared (n - 2 degrees of freedom \
+         with n rates: none, –, with 2). The paper: 2.0 for nu = 0.1-0.5, lower at high nu, higher at nu = 0.025.\n\n\
          | law | nu | slope | ± | chi2/dof | rates |\n|---|---|---|---|---|---|"
     );
     for s in slopes {
         let _ = writeln!(
             md,
-            "| {} | {} | {:.4} | {:.4} | {:.2} | {} |",
+            "| {} | {} | {:.4} | {:.4} | {} | {} |",
             study.laws[s.law].label(),
             s.nu,
             s.slope,
             s.error,
-            s.chi2_per_dof,
+            if s.chi2_per_dof.is_nan() {
+                "–".to_string()
+            } else {
+                format!("{:.2}", s.chi2_per_dof)
+            },
             s.points
         );
     }
@@ -825,20 +829,28 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
     // 2. Stress minimum and the kinetic/collisional crossing.
     let mut minima: BTreeMap<String, usize> = BTreeMap::new();
     let mut crossings = Vec::new();
-    let (mut near, mut series) = (0, 0);
+    let (mut near, mut series, mut at_an_end) = (0, 0, 0);
     for law in 0..study.laws.len() {
         for &g in &study.shear_rates {
-            let min = study
+            let values: Vec<(f64, f64)> = study
                 .solids_fractions
                 .iter()
                 .filter_map(|&nu| {
                     Some((nu, study.value(study.find(law, nu, g)?, "p_yy_reduced")?.0))
                 })
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((nu, _)) = min {
-                series += 1;
-                near += usize::from((0.1 - 1e-9..=0.2 + 1e-9).contains(&nu));
-                *minima.entry(nu.to_string()).or_default() += 1;
+                .collect();
+            let min = (0..values.len()).min_by(|&a, &b| values[a].1.total_cmp(&values[b].1));
+            match min {
+                // A minimum needs a point on either side (solids fractions
+                // ascend).
+                Some(k) if k > 0 && k + 1 < values.len() => {
+                    let nu = values[k].0;
+                    series += 1;
+                    near += usize::from((0.1 - 1e-9..=0.2 + 1e-9).contains(&nu));
+                    *minima.entry(nu.to_string()).or_default() += 1;
+                }
+                Some(_) => at_an_end += 1,
+                None => {}
             }
             crossings.extend(crossing(study, law, g));
         }
@@ -852,14 +864,22 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
         md,
         "- **Minimum of p_yy* near nu = 0.15, where the kinetic and collisional parts cross \
          (Fig. 4)**: {} ({near} of {series} (law, gdot) series have their smallest p_yy* at \
-         nu = 0.1-0.2: {}). The kinetic and collisional parts of p_yy cross at nu = {} in {} of \
-         the {series} series.",
+         nu = 0.1-0.2: {}{}). The kinetic and collisional parts of p_yy cross at nu = {} in {} \
+         series.",
         verdict(near, series),
         minima
             .iter()
             .map(|(nu, n)| format!("{n} at nu = {nu}"))
             .collect::<Vec<_>>()
             .join(", "),
+        if at_an_end > 0 {
+            format!(
+                "; {at_an_end} more have it at an end of their solids fractions, no minimum \
+                 inside the range sampled"
+            )
+        } else {
+            String::new()
+        },
         if crossings.is_empty() {
             "–".into()
         } else {

@@ -152,5 +152,17 @@ fn sweep_writes_results_resumes_and_reports() {
         assert_eq!(cells[3], format!("{slope:.4}"), "{row}");
         assert_eq!(cells[4], format!("{error:.4}"), "{row}");
         assert_eq!(cells[6], "2", "{row}");
+        // Two rates leave the fit no degree of freedom.
+        assert_eq!(cells[5], "–", "{row}");
     }
+    // With solids fractions 0.2 and 0.3 only, no series has a minimum inside
+    // its range: the paper's minimum near 0.15 is not tested, not reproduced.
+    let minimum = md
+        .lines()
+        .find(|l| l.contains("Minimum of p_yy*"))
+        .unwrap_or_else(|| panic!("no minimum finding in\n{md}"));
+    assert!(
+        minimum.contains("**: No data") && minimum.contains("at an end"),
+        "{minimum}"
+    );
 }
