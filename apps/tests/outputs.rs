@@ -1,72 +1,77 @@
 //! What `shearcell run` leaves in its output folder.
 
+use std::collections::BTreeMap;
+use std::path::Path;
 use std::process::Command;
 
-fn shearcell() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_shearcell"))
+/// The default scene, short, with `extra` appended, run into `out` under a
+/// scratch folder named `tag` (with `before` written into `out` first): the
+/// files of `out` afterwards that exist, by name.
+fn run(tag: &str, extra: &str, before: &[(&str, &str)]) -> BTreeMap<String, String> {
+    let dir = std::env::temp_dir().join(format!("shearcell-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    for (name, text) in before {
+        std::fs::write(out.join(name), text).unwrap();
+    }
+    let text = include_str!("../../scenes/default.toml")
+        .replace("warmup_strain = 20.0", "warmup_strain = 0.5")
+        .replace("production_strain = 100.0", "production_strain = 1.0")
+        + extra;
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, text).unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_shearcell"))
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .arg(&scene)
+        .status()
+        .unwrap();
+    let files = read_all(&out);
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(status.success());
+    files
+}
+
+fn read_all(dir: &Path) -> BTreeMap<String, String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read_to_string(&p).unwrap())
+        })
+        .collect()
 }
 
 #[test]
 fn a_scene_without_series_writes_no_timeseries_and_removes_a_stale_one() {
-    let dir = std::env::temp_dir().join(format!("shearcell-outputs-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let out = dir.join("out");
-    std::fs::create_dir_all(&out).unwrap();
     // Only a trajectory (a scene that lists observers has those alone): no
     // observer keeps a per-sample series.
-    let text = include_str!("../../scenes/default.toml")
-        .replace("warmup_strain = 20.0", "warmup_strain = 0.5")
-        .replace("production_strain = 100.0", "production_strain = 1.0")
-        + "\n[[observers]]\ntype = \"lammps_dump\"\nevery = 5000\n";
-    let scene = dir.join("scene.toml");
-    std::fs::write(&scene, text).unwrap();
-    std::fs::write(out.join("timeseries.csv"), "time,p\n0,1\n").unwrap();
-    let status = shearcell()
-        .args(["run", "--quiet", "--out"])
-        .arg(&out)
-        .arg(&scene)
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
-    let frames = std::fs::metadata(out.join("dump.lammpstrj")).unwrap().len();
-    let stale = out.join("timeseries.csv").exists();
-    std::fs::remove_dir_all(&dir).unwrap();
-    assert!(summary.contains("\"complete\": true"), "{summary}");
-    assert!(frames > 0);
-    assert!(!stale, "timeseries.csv is left from an earlier run");
+    let files = run(
+        "outputs",
+        "\n[[observers]]\ntype = \"lammps_dump\"\nevery = 5000\n",
+        &[("timeseries.csv", "time,p\n0,1\n")],
+    );
+    assert!(files["summary.json"].contains("\"complete\": true"));
+    assert!(!files["dump.lammpstrj"].is_empty());
+    assert!(
+        !files.contains_key("timeseries.csv"),
+        "timeseries.csv is left from an earlier run"
+    );
 }
 
 #[test]
 fn the_default_observers_write_a_timeseries_and_a_summary_whose_theory_has_the_measured_signs() {
-    let dir = std::env::temp_dir().join(format!("shearcell-series-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let text = include_str!("../../scenes/default.toml")
-        .replace("warmup_strain = 20.0", "warmup_strain = 0.5")
-        .replace("production_strain = 100.0", "production_strain = 1.0");
-    let scene = dir.join("scene.toml");
-    std::fs::write(&scene, text).unwrap();
-    let out = dir.join("out");
-    let status = shearcell()
-        .args(["run", "--quiet", "--out"])
-        .arg(&out)
-        .arg(&scene)
-        .status()
-        .unwrap();
-    let series = std::fs::read_to_string(out.join("timeseries.csv"));
-    let summary = std::fs::read_to_string(out.join("summary.json"));
-    std::fs::remove_dir_all(&dir).unwrap();
-    assert!(status.success());
+    let files = run("series", "", &[]);
     // The theory's p_xy* has the sign of the measured one (negative here).
-    let summary: serde_json::Value = serde_json::from_str(&summary.unwrap()).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&files["summary.json"]).unwrap();
     let measured = summary["quantities"]["p_xy_reduced"]["mean"]
         .as_f64()
         .unwrap();
     let theory = summary["theory"]["p_xy_reduced"].as_f64().unwrap();
     assert!(measured < 0.0 && theory < 0.0, "{measured} {theory}");
-    let series = series.unwrap();
-    let mut lines = series.lines();
+    let mut lines = files["timeseries.csv"].lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     assert_eq!(header[0], "time");
     assert!(header.contains(&"stress_xy"), "{header:?}");
