@@ -184,6 +184,7 @@ fn timed(p: &mut Prepared, steps: u64) -> Result<f64> {
         progress: &mut |_| {},
         checkpoint_every: None,
         on_checkpoint: &mut |_| {},
+        interrupt: None,
     };
     let outcome = run_from(p, Resume::default(), hooks);
     let wall = start.elapsed().as_secs_f64();

@@ -194,6 +194,7 @@ pub fn run_case(name: &str, edits: Edits<'_>) -> Result<Row> {
         progress: &mut |_| {},
         checkpoint_every: None,
         on_checkpoint: &mut |_| {},
+        interrupt: None,
     };
     let done = execute_prepared(prepared, Resume::default(), hooks);
     Ok(match done.aborted {

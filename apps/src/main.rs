@@ -6,6 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use shearcell_app::{runner, table};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Parser)]
 #[command(
@@ -301,6 +302,17 @@ fn run(
             write_error.get_or_insert(e);
         }
     };
+    // The first Ctrl-C stops the run after the stretch of steps it is in,
+    // with its results so far (and a checkpoint, with --checkpoint-every); a
+    // second one ends the process at once.
+    static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+    if let Err(e) = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+    }) {
+        tracing::warn!("Ctrl-C will end the run without its results: {e}");
+    }
     let hooks = shearcell_core::run::Hooks {
         progress: &mut |p| {
             bar.set_length(p.total);
@@ -308,6 +320,7 @@ fn run(
         },
         checkpoint_every,
         on_checkpoint: &mut on_checkpoint,
+        interrupt: Some(&INTERRUPTED),
     };
     let done = runner::execute_prepared(prepared, at, hooks);
     bar.finish_and_clear();
@@ -319,6 +332,17 @@ fn run(
         anyhow::bail!("{why}");
     }
     print!("{}", table::render(&done.summary));
+    if let Some(abort @ shearcell_core::run::Abort::Interrupted { .. }) = &done.aborted {
+        let summary = dir.join("summary.json");
+        anyhow::bail!(
+            "{abort}: the averages gathered so far are in {} (marked incomplete); {}",
+            summary.display(),
+            match checkpoint_every {
+                Some(_) => format!("continue with `shearcell run --resume {}`", dir.display()),
+                None => "to be able to continue a run, give it --checkpoint-every N".into(),
+            }
+        );
+    }
     if let Some(abort) = done.aborted {
         if let Some(state) = &done.last_good {
             runner::write_json(&dir.join(runner::LAST_GOOD_FILE), state)?;

@@ -61,6 +61,7 @@ pub fn execute_in(
         progress: &mut |p| progress.update(p),
         checkpoint_every: None,
         on_checkpoint: &mut |_| {},
+        interrupt: None,
     };
     let out = execute_prepared(prepared, Resume::default(), hooks);
     if let Some(a) = out.aborted {

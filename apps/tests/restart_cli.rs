@@ -1,5 +1,6 @@
-//! A run killed after a checkpoint and resumed with `--resume` writes the same
-//! results, bit for bit, as the same run left alone.
+//! A run killed after a checkpoint, or interrupted with Ctrl-C, and resumed
+//! with `--resume` writes the same results, bit for bit, as the same run left
+//! alone.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -75,5 +76,52 @@ fn a_killed_run_resumes_bit_for_bit() {
         .unwrap();
     assert!(ok.success());
     assert_eq!(physics(&killed), physics(&whole));
+
+    // Ctrl-C (SIGINT) mid-run: the run stops with its results so far, marked
+    // incomplete, and a checkpoint at the stop, from which it resumes to the
+    // same bits.
+    let interrupted = root.join("interrupted");
+    let child = shearcell()
+        .args(["run", "--quiet", "--checkpoint-every", "20000", "--out"])
+        .arg(&interrupted)
+        .arg(&scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let checkpoint = interrupted.join("checkpoint.json");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !checkpoint.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "finished before the interrupt: {err}"
+    );
+    assert!(
+        err.contains("interrupted") && err.contains("--resume"),
+        "{err}"
+    );
+    let text = std::fs::read_to_string(interrupted.join("summary.json")).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(s["complete"], false);
+    assert!(
+        s["stopped"].as_str().unwrap().contains("interrupted"),
+        "{s}"
+    );
+    let ok = shearcell()
+        .args(["run", "--quiet", "--resume"])
+        .arg(&interrupted)
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    assert_eq!(physics(&interrupted), physics(&whole));
     let _ = std::fs::remove_dir_all(&root);
 }

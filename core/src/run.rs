@@ -14,6 +14,7 @@ use crate::engine::Simulation;
 use crate::observer::{Observer, Report, Sample};
 use crate::prepare::Prepared;
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// How a run went.
@@ -133,6 +134,12 @@ pub enum Abort {
         /// Skin.
         skin: f64,
     },
+    /// The user asked the run to stop (Ctrl-C).
+    #[error("step {step}: interrupted")]
+    Interrupted {
+        /// Step.
+        step: u64,
+    },
     /// The energy keeps rising: no steady state.
     #[error(
         "step {step}: no steady state: the total energy rose by {rise_percent:.0} % in each of the \
@@ -187,8 +194,12 @@ pub struct Hooks<'a> {
     pub progress: &'a mut dyn FnMut(Progress),
     /// Write a checkpoint every this many steps (none when `None`).
     pub checkpoint_every: Option<u64>,
-    /// Receives each checkpoint.
+    /// Receives each checkpoint (and, with `checkpoint_every`, one more at
+    /// an interrupt).
     pub on_checkpoint: &'a mut dyn FnMut(&Checkpoint),
+    /// Set (by a Ctrl-C handler, say) to stop the run at the next step or
+    /// stretch of steps: it ends with [`Abort::Interrupted`].
+    pub interrupt: Option<&'a AtomicBool>,
 }
 
 /// Where a run stands: fresh, or resumed from a checkpoint.
@@ -262,6 +273,7 @@ pub fn run(p: &mut Prepared, progress: &mut dyn FnMut(Progress)) -> RunOutcome {
         progress,
         checkpoint_every: None,
         on_checkpoint: &mut |_| {},
+        interrupt: None,
     };
     run_from(p, Resume::default(), hooks)
 }
@@ -287,6 +299,18 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
         p.observers.iter_mut().for_each(|o| o.start());
     }
     while at.steps_done < total {
+        if hooks.interrupt.is_some_and(|i| i.load(Ordering::Relaxed)) {
+            aborted = Some(Abort::Interrupted {
+                step: p.sim.world().step,
+            });
+            if hooks.checkpoint_every.is_some() {
+                at.wall_seconds = wall_before + start.elapsed().as_secs_f64();
+                if let Ok(cp) = p.checkpoint(&at) {
+                    (hooks.on_checkpoint)(&cp);
+                }
+            }
+            break;
+        }
         let g = at.steps_done;
         if g == warmup {
             at.production_start = Some(p.sim.world().time);
@@ -361,7 +385,10 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
         simulated_time: world.time,
         production_time: at.production_start.map_or(0.0, |t0| world.time - t0),
         wall_seconds: wall_before + start.elapsed().as_secs_f64(),
-        last_good: aborted.as_ref().and_then(|_| p.sim.good_state()),
+        last_good: aborted
+            .as_ref()
+            .filter(|a| !matches!(a, Abort::Interrupted { .. }))
+            .and_then(|_| p.sim.good_state()),
         aborted,
     }
 }

@@ -34,6 +34,7 @@ fn run_checkpointed(p: &mut Prepared) -> (RunOutput, Checkpoint, u64) {
             progress: &mut |_| {},
             checkpoint_every: Some(every),
             on_checkpoint: &mut |cp| saved.push(cp.clone()),
+            interrupt: None,
         },
     );
     assert!(outcome.aborted.is_none());
@@ -47,6 +48,7 @@ fn resume(q: Prepared, at: Resume) -> RunOutput {
         progress: &mut |_| {},
         checkpoint_every: None,
         on_checkpoint: &mut |_| {},
+        interrupt: None,
     };
     let resumed = execute_prepared(q, at, hooks);
     assert!(resumed.aborted.is_none());
