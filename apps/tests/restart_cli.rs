@@ -30,6 +30,25 @@ fn physics(dir: &Path) -> (serde_json::Value, serde_json::Value, serde_json::Val
     )
 }
 
+/// `shearcell run` of `scene` into `out`, a checkpoint every 20000 steps,
+/// returned once the first checkpoint is there (stderr piped).
+fn run_until_a_checkpoint(scene: &Path, out: &Path) -> std::process::Child {
+    let child = shearcell()
+        .args(["run", "--quiet", "--checkpoint-every", "20000", "--out"])
+        .arg(out)
+        .arg(scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let checkpoint = out.join("checkpoint.json");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !checkpoint.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child
+}
+
 #[test]
 fn a_killed_run_resumes_bit_for_bit() {
     let root = std::env::temp_dir().join(format!("shearcell-restart-{}", std::process::id()));
@@ -46,18 +65,8 @@ fn a_killed_run_resumes_bit_for_bit() {
         .unwrap();
     assert!(ok.success());
 
-    let mut child = shearcell()
-        .args(["run", "--quiet", "--checkpoint-every", "20000", "--out"])
-        .arg(&killed)
-        .arg(&scene)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = run_until_a_checkpoint(&scene, &killed);
     let checkpoint = killed.join("checkpoint.json");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while !checkpoint.exists() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(20));
-    }
     // Let a few more checkpoints land, then kill it mid-run.
     std::thread::sleep(Duration::from_millis(300));
     child.kill().unwrap();
@@ -81,19 +90,7 @@ fn a_killed_run_resumes_bit_for_bit() {
     // incomplete, and a checkpoint at the stop, from which it resumes to the
     // same bits.
     let interrupted = root.join("interrupted");
-    let child = shearcell()
-        .args(["run", "--quiet", "--checkpoint-every", "20000", "--out"])
-        .arg(&interrupted)
-        .arg(&scene)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let checkpoint = interrupted.join("checkpoint.json");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while !checkpoint.exists() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let child = run_until_a_checkpoint(&scene, &interrupted);
     let sent = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
