@@ -304,10 +304,8 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
                 step: p.sim.world().step,
             });
             if hooks.checkpoint_every.is_some() {
-                at.wall_seconds = wall_before + start.elapsed().as_secs_f64();
-                if let Ok(cp) = p.checkpoint(&at) {
-                    (hooks.on_checkpoint)(&cp);
-                }
+                let wall = wall_before + start.elapsed().as_secs_f64();
+                hand_checkpoint(p, &mut at, wall, hooks.on_checkpoint);
             }
             break;
         }
@@ -363,10 +361,8 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
             p.sim.remember_good();
         }
         if schedule.checkpoint_after(at.steps_done) {
-            at.wall_seconds = wall_before + start.elapsed().as_secs_f64();
-            if let Ok(cp) = p.checkpoint(&at) {
-                (hooks.on_checkpoint)(&cp);
-            }
+            let wall = wall_before + start.elapsed().as_secs_f64();
+            hand_checkpoint(p, &mut at, wall, hooks.on_checkpoint);
         }
         if at.steps_done.is_multiple_of(PROGRESS_EVERY) {
             (hooks.progress)(Progress {
@@ -390,6 +386,19 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
             .filter(|a| !matches!(a, Abort::Interrupted { .. }))
             .and_then(|_| p.sim.good_state()),
         aborted,
+    }
+}
+
+/// Hand a checkpoint of the run as it stands, `wall_seconds` into it, to `on`.
+fn hand_checkpoint(
+    p: &Prepared,
+    at: &mut Resume,
+    wall_seconds: f64,
+    on: &mut dyn FnMut(&Checkpoint),
+) {
+    at.wall_seconds = wall_seconds;
+    if let Ok(cp) = p.checkpoint(at) {
+        on(&cp);
     }
 }
 
