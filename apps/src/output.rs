@@ -3,7 +3,6 @@
 
 use anyhow::{Context, Result};
 use shearcell_core::observer::Report;
-use std::fmt::Write as _;
 use std::path::Path;
 
 /// Write `contents` to `path` through a temporary file in the same folder.
@@ -58,14 +57,26 @@ pub fn timeseries_csv(report: &Report) -> String {
         out.push_str(name);
     }
     out.push('\n');
-    for (k, t) in time.iter().enumerate() {
-        let _ = write!(out, "{t}");
+    for (k, &t) in time.iter().enumerate() {
+        out.push_str(&number(t));
         for (_, s) in &columns {
-            let _ = write!(out, ",{}", s[k]);
+            out.push(',');
+            out.push_str(&number(s[k]));
         }
         out.push('\n');
     }
     out
+}
+
+/// `x` in the fewest digits that read back to it exactly, in exponent form
+/// when it is very small or very large (fixed form writes 1e-13 with 30
+/// characters).
+fn number(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e16).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
 }
 
 #[cfg(test)]
@@ -79,6 +90,32 @@ mod tests {
                 .insert(name.into(), (0..len).map(|k| k as f64).collect());
         }
         r
+    }
+
+    #[test]
+    fn numbers_read_back_exactly_and_tiny_ones_are_short() {
+        for x in [
+            0.0,
+            -0.0,
+            1.0,
+            2.47,
+            -1e-13,
+            2.5e-300,
+            6.02e23,
+            1e-4,
+            9.99e-5,
+            f64::MAX,
+        ] {
+            let text = number(x);
+            assert_eq!(
+                text.parse::<f64>().unwrap().to_bits(),
+                x.to_bits(),
+                "{text}"
+            );
+        }
+        assert_eq!(number(-8.923617400569129e-13), "-8.923617400569129e-13");
+        assert_eq!(number(0.25), "0.25");
+        assert_eq!(number(f64::NAN), "NaN");
     }
 
     #[test]
