@@ -319,14 +319,10 @@ pub fn measure_paired(c: Config, rounds: usize) -> Result<Paired> {
     let quartiles = |v: &mut [f64]| [0.25, 0.5, 0.75].map(|q| quantile(v, q));
     let bits = |p: &Prepared| {
         let w = p.sim.world();
-        let bits = |v: &[DVec3]| -> Vec<[u64; 3]> {
+        let of = |v: &[DVec3]| -> Vec<[u64; 3]> {
             v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
         };
-        (
-            w.step,
-            bits(&w.particles.position),
-            bits(&w.particles.velocity),
-        )
+        (w.step, of(&w.particles.position), of(&w.particles.velocity))
     };
     let state = bits(&one);
     Ok(Paired {

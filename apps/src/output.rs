@@ -18,14 +18,14 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
 }
 
 /// A named series of the report.
-type Series<'a> = (&'a String, &'a Vec<f64>);
+type Series<'a> = (&'a str, &'a [f64]);
 
 /// The report's series that go into `timeseries.csv`, `time` first (the
 /// `stress` observer's sample times), then those of the same length in name
 /// order; and the names of the others (sampled at another interval; all of
 /// them when there is no `time`).
-fn rows_and_left_out(report: &Report) -> (Option<&Vec<f64>>, Vec<Series<'_>>, Vec<&str>) {
-    let time = report.series.get("time");
+fn rows_and_left_out(report: &Report) -> (Option<&[f64]>, Vec<Series<'_>>, Vec<&str>) {
+    let time = report.series.get("time").map(Vec::as_slice);
     let (mut kept, mut left) = (Vec::new(), Vec::new());
     for (name, s) in report
         .series
@@ -33,7 +33,7 @@ fn rows_and_left_out(report: &Report) -> (Option<&Vec<f64>>, Vec<Series<'_>>, Ve
         .filter(|(name, _)| name.as_str() != "time")
     {
         match time {
-            Some(t) if t.len() == s.len() => kept.push((name, s)),
+            Some(t) if t.len() == s.len() => kept.push((name.as_str(), s.as_slice())),
             _ => left.push(name.as_str()),
         }
     }
