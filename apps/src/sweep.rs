@@ -224,7 +224,7 @@ impl Sweep {
             );
             match build_point(&base, file, &axes, &index, &id) {
                 Ok(p) => points.push(p),
-                Err(e) => errors.push(format!("state point {id}: {e:#}")),
+                Err(e) => errors.push((id, format!("{e:#}"))),
             }
         }
         if !errors.is_empty() {
@@ -232,7 +232,7 @@ impl Sweep {
                 "{} of {} state points are invalid (nothing was run):\n  {}",
                 errors.len(),
                 errors.len() + points.len(),
-                errors.join("\n  ")
+                each_error_once(&errors).join("\n  ")
             );
         }
         Ok(Self {
@@ -445,6 +445,34 @@ fn axis(k: usize, a: &AxisSpec) -> Result<Axis> {
         labels,
         values: a.values.clone(),
     })
+}
+
+/// Each error once, naming the state points that have it (a misspelt key
+/// fails every point alike): `state point <id>: <error>`, or `state points
+/// <id>, <id>, ... (n): <error>`, at most three ids shown. Errors are alike
+/// when their last lines are (the reason; the lines before it may quote the
+/// point's own value), and the first point's is shown.
+fn each_error_once(errors: &[(String, String)]) -> Vec<String> {
+    let reason = |e: &str| e.trim_end().lines().last().unwrap_or_default().to_string();
+    let mut distinct: Vec<(&str, String, Vec<&str>)> = Vec::new();
+    for (id, e) in errors {
+        let why = reason(e);
+        match distinct.iter_mut().find(|(_, w, _)| *w == why) {
+            Some((_, _, ids)) => ids.push(id),
+            None => distinct.push((e, why, vec![id])),
+        }
+    }
+    distinct
+        .into_iter()
+        .map(|(e, _, ids)| match ids.as_slice() {
+            [id] => format!("state point {id}: {e}"),
+            _ => {
+                let shown = ids[..ids.len().min(3)].join(", ");
+                let more = if ids.len() > 3 { ", ..." } else { "" };
+                format!("state points {shown}{more} ({}): {e}", ids.len())
+            }
+        })
+        .collect()
 }
 
 fn find_axis<'a>(axes: &'a [Axis], key: &str) -> Option<(usize, &'a Axis)> {
@@ -846,6 +874,11 @@ mod tests {
         );
         let e = format!("{:#}", sweep(&text).unwrap_err());
         assert!(e.contains("solid_fraction"), "{e}");
+        // The same error of every point, once.
+        assert!(e.contains("4 of 4 state points are invalid"), "{e}");
+        assert_eq!(e.matches("unknown field").count(), 1, "{e}");
+        assert!(e.contains("state points nu-0.1_law-e0.8, "), "{e}");
+        assert!(e.contains(", ... (4): "), "{e}");
         let text = TWO_AXES.replace("labels = [\"e0.8\", \"variable e\"]", "");
         let e = format!("{:#}", sweep(&text).unwrap_err());
         assert!(e.contains("give `labels`"), "{e}");
