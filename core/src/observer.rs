@@ -61,7 +61,28 @@ impl PeculiarSums {
     };
 }
 
-impl Sample<'_> {
+impl<'a> Sample<'a> {
+    /// A sample of a state made by hand (in a test, a tool): at `step` and
+    /// `time`, nothing dissipated or begun before it, no wall-clock time.
+    pub fn of_state(
+        (step, time): (u64, f64),
+        cell: &'a LeesEdwardsCell,
+        particles: &'a Particles,
+        pairs: &'a PairTotals,
+    ) -> Self {
+        Self {
+            step,
+            time,
+            wall_seconds: 0.0,
+            cell,
+            particles,
+            pairs,
+            dissipated: 0.0,
+            collisions: 0,
+            peculiar: OnceCell::new(),
+        }
+    }
+
     /// The sums over the peculiar velocities: one pass over the particles
     /// per sample, kept for every observer that asks (the stress, energy,
     /// thermo and balance observers need the kinetic tensor, the velocity
@@ -173,15 +194,28 @@ pub struct Report {
 pub trait Observer: Send {
     /// Name used in reports and logs.
     fn name(&self) -> &str;
-    /// Observe every this many steps.
+    /// Observe every this many steps: production step k (counted from 1 at
+    /// the first production step) when k is a multiple of it, and, for an
+    /// observer that [`samples_warmup`](Self::samples_warmup), warm-up step
+    /// g (from 1 at the run's first step) when g is.
     fn every(&self) -> u64;
+    /// Whether the observer also samples during the warm-up (a thermo log
+    /// that shows the approach to the steady state, as LAMMPS prints one for
+    /// every `run`); by default only production is observed.
+    fn samples_warmup(&self) -> bool {
+        false
+    }
     /// Whether samples must carry pair sums (virial, stored energy).
     fn needs_pairs(&self) -> bool {
         true
     }
-    /// A run begins from its first step (not a resumed one): discard what an
-    /// earlier run left (a trajectory file of the same name is emptied here,
-    /// not when the scene is read, so that a resumed run can keep its own).
+    /// The run goes on from where the observer stands: from its first step,
+    /// or from the checkpoint it was [`restore`](Self::restore)d from. Bring
+    /// the files it writes in line with that: a trajectory empties its file,
+    /// or cuts it back to its length at the checkpoint (dropping what the run
+    /// that stopped wrote after it). Done here, not when the scene is read or
+    /// the checkpoint restored, so that a refused run or resume changes no
+    /// file.
     fn start(&mut self) {}
     /// Production begins: the state just before the first production step.
     /// Pair sums in this sample are not tallied.
@@ -267,17 +301,7 @@ mod tests {
         p.position = vec![DVec3::new(1.0, 4.0, 2.0), DVec3::new(5.0, 1.5, 7.0)];
         p.velocity = vec![DVec3::new(8.0, 0.0, 0.0), DVec3::new(4.0, -2.0, 0.0)];
         let pairs = PairTotals::default();
-        let s = Sample {
-            step: 0,
-            time: 0.0,
-            wall_seconds: 0.0,
-            cell: &cell,
-            particles: &p,
-            pairs: &pairs,
-            dissipated: 0.0,
-            collisions: 0,
-            peculiar: Default::default(),
-        };
+        let s = Sample::of_state((0, 0.0), &cell, &p, &pairs);
         let k = s.kinetic_tensor();
         // Row a, column b: col(b)[a]. K = 3 (1, -2, 0)(1, -2, 0).
         let expected = [[3.0, -6.0, 0.0], [-6.0, 12.0, 0.0], [0.0, 0.0, 0.0]];

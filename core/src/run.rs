@@ -295,9 +295,7 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
         checkpoint_every: hooks.checkpoint_every,
     };
     let mut aborted = None;
-    if at.steps_done == 0 {
-        p.observers.iter_mut().for_each(|o| o.start());
-    }
+    p.observers.iter_mut().for_each(|o| o.start());
     while at.steps_done < total {
         if hooks.interrupt.is_some_and(|i| i.load(Ordering::Relaxed)) {
             aborted = Some(Abort::Interrupted {
@@ -443,6 +441,8 @@ struct Schedule {
 
 /// What the run does around one step.
 struct StepPlan {
+    /// The step's number, from 1 at the run's first step.
+    number: u64,
     /// Production step k (1-based), if it is one.
     production: Option<u64>,
     /// Pair sums are tallied (an observer or the steady-state guard needs them).
@@ -463,6 +463,7 @@ impl Schedule {
     fn step(&self, observers: &[Box<dyn Observer>], done: u64) -> StepPlan {
         let production = (done + 1).checked_sub(self.warmup).filter(|&k| k > 0);
         let mut plan = StepPlan {
+            number: done + 1,
             production,
             tally: false,
             observed: false,
@@ -495,9 +496,13 @@ impl Schedule {
 
 impl StepPlan {
     /// Observer `o` samples after the step: production step k samples
-    /// observers with k % every == 0.
+    /// observers with k % every == 0, warm-up step g those that sample the
+    /// warm-up with g % every == 0.
     fn due(&self, o: &dyn Observer) -> bool {
-        self.production.is_some_and(|k| k.is_multiple_of(o.every()))
+        match self.production {
+            Some(k) => k.is_multiple_of(o.every()),
+            None => o.samples_warmup() && self.number.is_multiple_of(o.every()),
+        }
     }
 
     /// Nothing around the step but the guards of every step.

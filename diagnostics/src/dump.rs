@@ -1,12 +1,15 @@
 //! Trajectories for OVITO and friends: LAMMPS text dumps (`lammps_dump`) and
 //! extended XYZ (`extxyz`), a frame at the start of production and every
-//! `every` steps after it, streamed into a file in the run's output folder.
+//! `every` steps after it (and, if asked, every `every` steps of the warm-up
+//! before it), streamed into a file in the run's output folder
+//! ([`Stream`]).
 //!
 //! ```toml
 //! [[observers]]
 //! type = "lammps_dump"     # or "extxyz"
 //! every = 1000             # steps between frames (required)
 //! file = "dump.lammpstrj"  # optional; "trajectory.extxyz" for extxyz
+//! warmup = true            # optional (default false): frames of the warm-up too
 //! ```
 //!
 //! **The cell.** The orthogonal Lees-Edwards cell with its image rows shifted
@@ -37,18 +40,19 @@
 //! **Checkpoints.** The file is emptied when a run starts from its first
 //! step ([`Observer::start`]), not when the scene is read, and a checkpoint
 //! holds its length: a run resumed from a checkpoint cuts the file back to
-//! that length (dropping the frames written after the checkpoint by the run
-//! that stopped) and goes on appending, so the file ends up as an
-//! uninterrupted run writes it. A file shorter than at the checkpoint
-//! (changed since, or not in the folder the run resumes into) is refused.
+//! that length when it goes on (dropping the frames written after the
+//! checkpoint by the run that stopped; not when the checkpoint is restored,
+//! so that a refused resume leaves the file as it was) and appends, so the
+//! file ends up as an uninterrupted run writes it. A file shorter than at the
+//! checkpoint (changed since, or not in the folder the run resumes into) is
+//! refused.
 
+use crate::stream::Stream;
 use serde::{Deserialize, Serialize};
 use shearcell_core::DVec3;
 use shearcell_core::cell::LeesEdwardsCell;
 use shearcell_core::observer::{Observer, ObserverContext, ObserverSpec, Report, Sample};
-use std::fs::{File, OpenOptions};
-use std::io::{self, BufWriter, Seek, SeekFrom, Write};
-use std::path::{Path, PathBuf};
+use std::io::{self, Write};
 
 /// The settings both trajectory formats take.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -59,6 +63,10 @@ pub struct TrajectorySpec {
     /// File name in the output folder (a plain name, no folders).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub file: Option<String>,
+    /// Frames during the warm-up too (at warm-up steps that are multiples
+    /// of `every`), to watch the start melt and shear.
+    #[serde(default)]
+    pub warmup: bool,
 }
 
 /// Scene entry `[[observers]] type = "lammps_dump"`: a LAMMPS text dump.
@@ -154,15 +162,13 @@ type FrameWriter = fn(&mut dyn Write, &Sample<'_>, &TiltedCell) -> io::Result<()
 pub struct Trajectory {
     name: &'static str,
     every: u64,
-    path: PathBuf,
-    out: Option<BufWriter<File>>,
+    warmup: bool,
+    file: Stream,
     frame: FrameWriter,
     frames: u64,
-    /// The file's length after the last whole frame.
-    bytes: u64,
-    /// Whether opening made the file (it was not there before).
-    made: bool,
-    error: Option<String>,
+    /// The step of the last frame written: production's first frame is not
+    /// written again when the warm-up's last one was of the same state.
+    last_step: Option<u64>,
 }
 
 /// What a checkpoint keeps of a trajectory.
@@ -170,6 +176,8 @@ pub struct Trajectory {
 struct Written {
     frames: u64,
     bytes: u64,
+    #[serde(default)]
+    last_step: Option<u64>,
 }
 
 impl Trajectory {
@@ -183,100 +191,38 @@ impl Trajectory {
         ctx: &ObserverContext,
         frame: FrameWriter,
     ) -> Self {
-        let file = spec.file.as_deref().unwrap_or(default_file);
-        let path = ctx
-            .output_dir
-            .as_deref()
-            .unwrap_or(Path::new(""))
-            .join(file);
-        let there = path.exists();
-        let opened = Self::create(name, spec.every, file, ctx.output_dir.as_deref());
-        let (out, error) = match opened {
-            Ok(out) => (Some(out), None),
-            Err(e) => (None, Some(e)),
+        let file = match spec.every {
+            0 => Stream::refused(
+                name,
+                format!("observers.{name}.every = 0: must be at least 1"),
+            ),
+            _ => {
+                let file = spec.file.as_deref().unwrap_or(default_file);
+                Stream::open(name, file, ctx.output_dir.as_deref())
+            }
         };
-        let made = out.is_some() && !there;
         Self {
             name,
             every: spec.every.max(1),
-            path,
-            out,
+            warmup: spec.warmup,
+            file,
             frame,
             frames: 0,
-            bytes: 0,
-            made,
-            error,
-        }
-    }
-
-    fn create(
-        name: &str,
-        every: u64,
-        file: &str,
-        dir: Option<&Path>,
-    ) -> Result<BufWriter<File>, String> {
-        if every == 0 {
-            return Err(format!("observers.{name}.every = 0: must be at least 1"));
-        }
-        if Path::new(file).file_name() != Some(file.as_ref()) {
-            return Err(format!(
-                "observers.{name}.file = {file:?}: must be a plain file name (it is written into the run's output folder)"
-            ));
-        }
-        let dir = dir.ok_or_else(|| {
-            format!("observer `{name}` writes a file, but this run has no output folder")
-        })?;
-        let path = dir.join(file);
-        std::fs::create_dir_all(dir)
-            .and_then(|()| {
-                OpenOptions::new()
-                    .create(true)
-                    .write(true)
-                    .truncate(false)
-                    .open(&path)
-            })
-            .map(BufWriter::new)
-            .map_err(|e| format!("observer `{name}`: creating {}: {e}", path.display()))
-    }
-
-    /// Cut the file to `bytes` and write on from there.
-    fn cut_to(out: &mut BufWriter<File>, bytes: u64) -> io::Result<()> {
-        out.flush()?;
-        let file = out.get_mut();
-        file.set_len(bytes)?;
-        file.seek(SeekFrom::Start(bytes)).map(|_| ())
-    }
-
-    /// The message of a trouble with the file.
-    fn trouble(&self, doing: &str, e: impl std::fmt::Display) -> String {
-        format!(
-            "observer `{}`: {doing} {}: {e}",
-            self.name,
-            self.path.display()
-        )
-    }
-
-    /// Keep the first error, and stop writing: what is still buffered is
-    /// dropped, and the file cut back (if it can be) to its last whole frame.
-    fn fail(&mut self, doing: &str, e: impl std::fmt::Display) {
-        self.error = Some(self.trouble(doing, e));
-        if let Some(out) = self.out.take() {
-            let (file, _unwritten) = out.into_parts();
-            let _ = file.set_len(self.bytes);
+            last_step: None,
         }
     }
 
     fn write(&mut self, s: &Sample<'_>) {
-        let Some(out) = &mut self.out else { return };
-        let written = (self.frame)(out, s, &TiltedCell::of(s.cell))
-            .and_then(|()| out.flush())
-            .and_then(|()| out.get_mut().stream_position());
-        match written {
-            Ok(end) => {
-                self.frames += 1;
-                self.bytes = end;
-            }
-            Err(e) => self.fail("writing", e),
+        if self.last_step == Some(s.step) {
+            return;
+        }
+        let frame = self.frame;
+        if self
+            .file
+            .append(|out| frame(out, s, &TiltedCell::of(s.cell)))
+        {
+            self.frames += 1;
+            self.last_step = Some(s.step);
         }
     }
 }
@@ -290,16 +236,16 @@ impl Observer for Trajectory {
         self.every
     }
 
+    fn samples_warmup(&self) -> bool {
+        self.warmup
+    }
+
     fn needs_pairs(&self) -> bool {
         false
     }
 
     fn start(&mut self) {
-        if let Some(out) = &mut self.out
-            && let Err(e) = Self::cut_to(out, 0)
-        {
-            self.fail("emptying", e);
-        }
+        self.file.settle();
     }
 
     fn begin(&mut self, s: &Sample<'_>) {
@@ -314,57 +260,35 @@ impl Observer for Trajectory {
         r.extra.insert(
             self.name.into(),
             serde_json::json!({
-                "file": self.path.display().to_string(),
+                "file": self.file.path().display().to_string(),
                 "frames": self.frames,
                 "every": self.every,
+                "warmup": self.warmup,
             }),
         );
     }
 
     fn failure(&self) -> Option<String> {
-        self.error.clone()
+        self.file.failure()
     }
 
     fn save(&self) -> Option<serde_json::Value> {
         serde_json::to_value(Written {
             frames: self.frames,
-            bytes: self.bytes,
+            bytes: self.file.bytes(),
+            last_step: self.last_step,
         })
         .ok()
     }
 
     fn abandon(&mut self) {
-        if self.made {
-            self.out = None;
-            let _ = std::fs::remove_file(&self.path);
-            self.error = Some(self.trouble("removed", "the run it was made for was refused"));
-        }
+        self.file.abandon();
     }
 
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
         let saved: Written = serde_json::from_value(state).map_err(|e| e.to_string())?;
-        let Some(out) = self.out.as_ref() else {
-            return Err(self.failure().unwrap_or_default());
-        };
-        let held = out.get_ref().metadata().map(|m| m.len());
-        let held = held.map_err(|e| self.trouble("reading", e))?;
-        if held < saved.bytes {
-            return Err(self.trouble(
-                "resuming",
-                format!(
-                    "it holds {held} bytes, fewer than the {} it held at the checkpoint: it was \
-                     changed since, or the run resumes into another folder (copy the file \
-                     there, or resume without --out)",
-                    saved.bytes
-                ),
-            ));
-        }
-        let cut = self
-            .out
-            .as_mut()
-            .map_or(Ok(()), |out| Self::cut_to(out, saved.bytes));
-        cut.map_err(|e| self.trouble("cutting back", e))?;
-        (self.frames, self.bytes) = (saved.frames, saved.bytes);
+        self.file.resume_at(saved.bytes)?;
+        (self.frames, self.last_step) = (saved.frames, saved.last_step);
         Ok(())
     }
 }
@@ -480,17 +404,7 @@ mod tests {
         p: &'a Particles,
         pairs: &'a PairTotals,
     ) -> Sample<'a> {
-        Sample {
-            step,
-            time: 0.75,
-            wall_seconds: 0.0,
-            cell,
-            particles: p,
-            pairs,
-            dissipated: 0.0,
-            collisions: 0,
-            peculiar: Default::default(),
-        }
+        Sample::of_state((step, 0.75), cell, p, pairs)
     }
 
     /// The context of the 40 spheres of [`scene`], writing into `output_dir`.
@@ -639,6 +553,7 @@ mod tests {
         let spec = LammpsDumpSpec(TrajectorySpec {
             every: 100,
             file: None,
+            warmup: false,
         });
         let mut dump = spec.build(&ctx);
         assert_eq!(dump.failure(), None);
@@ -663,12 +578,14 @@ mod tests {
         let spec = LammpsDumpSpec(TrajectorySpec {
             every: 100,
             file: None,
+            warmup: false,
         });
         let why = spec.build(&ctx).failure().unwrap();
         assert!(why.contains("no output folder"), "{why}");
         let spec = ExtXyzSpec(TrajectorySpec {
             every: 100,
             file: Some("../elsewhere.xyz".into()),
+            warmup: false,
         });
         let why = spec.build(&ctx).failure().unwrap();
         assert!(why.contains("plain file name"), "{why}");

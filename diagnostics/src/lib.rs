@@ -21,6 +21,7 @@ pub mod blocking;
 pub mod dump;
 pub mod energy;
 pub mod record;
+pub mod stream;
 pub mod stress;
 pub mod theory;
 pub mod thermo;

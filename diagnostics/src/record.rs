@@ -56,11 +56,16 @@ impl Columns {
         let mut out = self.names.join(",");
         out.push('\n');
         for k in 0..self.len() {
-            let row: Vec<String> = self.data.iter().map(|c| c[k].to_string()).collect();
-            out.push_str(&row.join(","));
+            out.push_str(&self.csv_row(k));
             out.push('\n');
         }
         out
+    }
+
+    /// Sample `k` as a line of [`to_csv`](Self::to_csv), without its newline.
+    pub fn csv_row(&self, k: usize) -> String {
+        let row: Vec<String> = self.data.iter().map(|c| c[k].to_string()).collect();
+        row.join(",")
     }
 
     /// The samples as JSON, for checkpoints.

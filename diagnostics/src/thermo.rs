@@ -1,12 +1,18 @@
-//! A thermo log, as LAMMPS prints one: every `every` steps of production one
-//! line of instantaneous values, on stdout in aligned columns under a header
-//! line, and as `thermo.csv` in the output folder.
+//! A thermo log, as LAMMPS prints one: every `every` steps one line of
+//! instantaneous values, on stdout in aligned columns under a header line
+//! (again at the start of production, as LAMMPS prints one for each `run`),
+//! and streamed into `thermo.csv` in the output folder, each line flushed as
+//! it is taken (`tail -f` follows a run; a killed run keeps its lines). The
+//! warm-up is logged too (its lines are those with `step` up to the run's
+//! `warmup_steps`, in `summary.json`), to show the approach to the steady
+//! state; `warmup = false` logs production alone.
 //!
 //! ```toml
 //! [[observers]]
 //! type = "thermo"
 //! every = 1000      # steps between lines (required)
 //! stdout = true     # print the lines during the run (default true)
+//! warmup = true     # log the warm-up too (default true)
 //! ```
 //!
 //! | column (CSV) | header | value |
@@ -19,8 +25,18 @@
 //! | `potential_energy_per_particle` | `PotEng` | energy stored in the pairs `/ N` |
 //! | `p_xx_reduced` ... `p_xy_reduced` | `Pxx*` ... `Pxy*` | instantaneous stresses over `rho_p sigma^2 gdot^2` (unreduced `p_xx` ... and `Pxx` ... when `gdot = 0`) |
 //! | `contacts` | `Contacts` | pairs with a non-zero force |
+//!
+//! A sampled step completes its last half kick on its own instead of
+//! merging it into the next step's first (as for every observer's samples),
+//! so adding the log, or its warm-up lines, changes a run's last bits: its
+//! results move within their error bars, not beyond.
+//!
+//! Resumed from a checkpoint, the log holds the lines up to it and, when the
+//! run goes on, writes `thermo.csv` anew from them (into whichever folder the
+//! run resumes into; a refused resume leaves the file as it was).
 
 use crate::record::Columns;
+use crate::stream::Stream;
 use serde::{Deserialize, Serialize};
 use shearcell_core::observer::{Observer, ObserverContext, ObserverSpec, Report, Sample};
 
@@ -33,6 +49,9 @@ pub struct ThermoSpec {
     /// Print each line on stdout as it is taken.
     #[serde(default = "yes")]
     pub stdout: bool,
+    /// Log the warm-up too.
+    #[serde(default = "yes")]
+    pub warmup: bool,
 }
 
 fn yes() -> bool {
@@ -77,9 +96,15 @@ impl ObserverSpec for ThermoSpec {
         Box::new(Thermo {
             every: self.every,
             stdout: self.stdout,
+            warmup: self.warmup,
             header,
+            file: ctx
+                .output_dir
+                .as_deref()
+                .filter(|_| self.every > 0)
+                .map(|dir| Stream::open("thermo", FILE, Some(dir))),
             columns: Columns::new(names),
-            begun: false,
+            header_due: true,
             stress_unit,
             ctx: ctx.clone(),
         })
@@ -90,14 +115,20 @@ impl ObserverSpec for ThermoSpec {
     }
 }
 
+/// The log's file in the output folder.
+const FILE: &str = "thermo.csv";
+
 /// Logs instantaneous values.
 pub struct Thermo {
     every: u64,
     stdout: bool,
+    warmup: bool,
     header: Vec<String>,
+    /// `thermo.csv`, when the run has an output folder.
+    file: Option<Stream>,
     columns: Columns,
-    /// Production has begun (the header is on stdout).
-    begun: bool,
+    /// The header goes on stdout before the next line.
+    header_due: bool,
     stress_unit: f64,
     ctx: ObserverContext,
 }
@@ -105,7 +136,6 @@ pub struct Thermo {
 /// What a checkpoint keeps of a [`Thermo`] log.
 #[derive(Serialize, Deserialize)]
 struct SavedLog {
-    begun: bool,
     columns: Columns,
 }
 
@@ -143,15 +173,27 @@ impl Observer for Thermo {
         self.every.max(1)
     }
 
+    fn samples_warmup(&self) -> bool {
+        self.warmup
+    }
+
     fn failure(&self) -> Option<String> {
-        (self.every == 0).then(|| "observers.thermo.every = 0: must be at least 1".to_string())
+        if self.every == 0 {
+            return Some("observers.thermo.every = 0: must be at least 1".to_string());
+        }
+        self.file.as_ref().and_then(Stream::failure)
+    }
+
+    /// `thermo.csv` written anew: its header, and the lines so far (none in
+    /// a fresh run; those up to the checkpoint in a resumed one).
+    fn start(&mut self) {
+        if let Some(file) = &mut self.file {
+            file.rewrite(self.columns.to_csv().as_bytes());
+        }
     }
 
     fn begin(&mut self, _s: &Sample<'_>) {
-        self.begun = true;
-        if self.stdout {
-            println!("{}", self.header_line());
-        }
+        self.header_due = true;
     }
 
     fn observe(&mut self, s: &Sample<'_>) {
@@ -171,33 +213,52 @@ impl Observer for Thermo {
         row.extend(STRESS.map(|(a, b)| stress.col(b)[a]));
         row.push(s.pairs.active_pairs as f64);
         if self.stdout {
+            if std::mem::take(&mut self.header_due) {
+                println!("{}", self.header_line());
+            }
             println!("{}", Self::format_line(&row));
         }
         self.columns.push(&row);
+        if let Some(file) = &mut self.file {
+            let line = self.columns.csv_row(self.columns.len() - 1);
+            file.append(|out| writeln!(out, "{line}"));
+        }
     }
 
     fn report(&self, r: &mut Report) {
-        r.files.insert("thermo.csv".into(), self.columns.to_csv());
+        if let Some(file) = &self.file {
+            r.extra.insert(
+                "thermo".into(),
+                serde_json::json!({
+                    "file": file.path().display().to_string(),
+                    "lines": self.columns.len(),
+                    "every": self.every,
+                    "warmup": self.warmup,
+                }),
+            );
+        }
     }
 
     fn save(&self) -> Option<serde_json::Value> {
         serde_json::to_value(SavedLog {
-            begun: self.begun,
             columns: self.columns.clone(),
         })
         .ok()
     }
 
-    /// The lines so far; on stdout the header again if production had begun
-    /// (as LAMMPS prints one at the start of each run; otherwise `begin`
-    /// prints it).
+    fn abandon(&mut self) {
+        if let Some(file) = &mut self.file {
+            file.abandon();
+        }
+    }
+
+    /// The lines so far (`thermo.csv` is written anew from them when the
+    /// run goes on, [`start`](Observer::start)); on stdout the header again
+    /// before the next line.
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
         let saved: SavedLog = serde_json::from_value(state).map_err(|e| e.to_string())?;
         self.columns.restore(saved.columns)?;
-        self.begun = saved.begun;
-        if self.stdout && self.begun {
-            println!("{}", self.header_line());
-        }
+        self.header_due = true;
         Ok(())
     }
 }
@@ -205,14 +266,13 @@ impl Observer for Thermo {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shearcell_core::DVec3;
+    use shearcell_core::cell::LeesEdwardsCell;
+    use shearcell_core::forces::PairTotals;
+    use shearcell_core::particles::Particles;
 
-    #[test]
-    fn lines_line_up_under_the_header() {
-        let spec = ThermoSpec {
-            every: 10,
-            stdout: false,
-        };
-        let ctx = ObserverContext {
+    fn context(output_dir: Option<std::path::PathBuf>) -> ObserverContext {
+        ObserverContext {
             particles: 8,
             volume: 10.0,
             diameter: 1.0,
@@ -221,21 +281,20 @@ mod tests {
             shear_rate: 1.0,
             dt: 1e-3,
             sample_every: 10,
-            output_dir: None,
-        };
-        let obs = spec.build(&ctx);
-        let mut report = Report::default();
-        obs.report(&mut report);
-        let csv_header = report.files["thermo.csv"]
-            .lines()
-            .next()
-            .unwrap()
-            .to_string();
-        assert_eq!(
-            csv_header,
-            "step,time,strain,temperature,kinetic_energy_per_particle,potential_energy_per_particle,\
-             p_xx_reduced,p_yy_reduced,p_zz_reduced,p_xy_reduced,contacts"
-        );
+            output_dir,
+        }
+    }
+
+    fn spec() -> ThermoSpec {
+        ThermoSpec {
+            every: 10,
+            stdout: false,
+            warmup: true,
+        }
+    }
+
+    #[test]
+    fn lines_line_up_under_the_header() {
         let row = [
             120.0, 0.12, 0.12, 1.5e-4, 2.25e-4, 3.0e-7, 0.61, 0.58, 0.55, -0.21, 17.0,
         ];
@@ -245,5 +304,70 @@ mod tests {
         assert!(line.ends_with(&format!("{:>WIDTH$}", 17)));
         assert!(line.contains("1.50000e-4"), "{line}");
         assert!(line.contains("-0.210000"), "{line}");
+    }
+
+    #[test]
+    fn each_line_is_in_the_file_as_it_is_taken_and_a_resume_writes_the_file_anew() {
+        let base = std::env::temp_dir().join(format!("shearcell-thermo-{}", std::process::id()));
+        let (here, there) = (base.join("here"), base.join("there"));
+        std::fs::create_dir_all(&here).unwrap();
+        let read = |dir: &std::path::Path| std::fs::read_to_string(dir.join(FILE)).unwrap();
+        std::fs::write(here.join(FILE), "an earlier run's log\n").unwrap();
+        let mut log = spec().build(&context(Some(here.clone())));
+        assert_eq!(log.failure(), None);
+        assert!(log.samples_warmup());
+        assert_eq!(
+            read(&here),
+            "an earlier run's log\n",
+            "kept until the run starts"
+        );
+        log.start();
+        let header = "step,time,strain,temperature,kinetic_energy_per_particle,\
+                      potential_energy_per_particle,p_xx_reduced,p_yy_reduced,p_zz_reduced,\
+                      p_xy_reduced,contacts\n";
+        assert_eq!(read(&here), header);
+        // Eight spheres of mass 1 at rest but for sphere 0: c = (0, 2, 0) at
+        // y = 1 (the flow there is (1, 0, 0)). K = 4 in yy: T = 4 / 24,
+        // p_yy = 4 / V = 0.4 (rho_p sigma^2 gdot^2 = 1).
+        let cell = LeesEdwardsCell::new(DVec3::new(2.0, 2.0, 2.5), 1.0);
+        let mut p = Particles::uniform(8, 1.0, 1.0);
+        p.position.iter_mut().for_each(|r| r.y = 1.0);
+        p.velocity.iter_mut().for_each(|v| v.x = 1.0);
+        p.velocity[0].y = 2.0;
+        let pairs = PairTotals::default();
+        let sample = |step| Sample::of_state((step, step as f64 * 1e-3), &cell, &p, &pairs);
+        log.observe(&sample(10));
+        let one = read(&here);
+        let line = one.strip_prefix(header).expect("the header first");
+        let numbers: Vec<f64> = line.trim().split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(numbers[..3], [10.0, 0.01, 0.01]);
+        assert!((numbers[3] - 4.0 / 24.0).abs() < 1e-15, "{line}");
+        assert!((numbers[7] - 0.4).abs() < 1e-15, "{line}");
+        log.observe(&sample(20));
+        let two = read(&here);
+        assert!(two.starts_with(&one) && two.lines().count() == 3, "{two}");
+        let saved = log.save().unwrap();
+        log.observe(&sample(30));
+        // Resumed elsewhere from the checkpoint after two lines.
+        let mut resumed = spec().build(&context(Some(there.clone())));
+        resumed.restore(saved).unwrap();
+        assert_eq!(read(&there), "", "not written before the run goes on");
+        resumed.start();
+        assert_eq!(read(&there), two);
+        resumed.observe(&sample(30));
+        assert_eq!(read(&there), read(&here));
+        let mut report = Report::default();
+        resumed.report(&mut report);
+        assert_eq!(report.extra["thermo"]["lines"], 3);
+        std::fs::remove_dir_all(&base).unwrap();
+    }
+
+    #[test]
+    fn without_an_output_folder_the_log_writes_no_file_and_does_not_fail() {
+        let log = spec().build(&context(None));
+        assert_eq!(log.failure(), None);
+        let mut report = Report::default();
+        log.report(&mut report);
+        assert!(report.files.is_empty() && report.extra.is_empty());
     }
 }

@@ -28,7 +28,8 @@ fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// `scenes/extended.toml`, shortened, with frames and log lines every 2000 steps.
+/// `scenes/extended.toml`, shortened, with frames and log lines every 2000
+/// steps (the LAMMPS dump's in the warm-up too).
 fn short_extended() -> Scene {
     let mut t: toml::Table = toml::from_str(&read(&repo().join("scenes/extended.toml"))).unwrap();
     let run = t["run"].as_table_mut().unwrap();
@@ -39,8 +40,13 @@ fn short_extended() -> Scene {
         if o.contains_key("every") {
             o.insert("every".into(), 2000.into());
         }
-        if o["type"].as_str() == Some("thermo") {
-            o.insert("stdout".into(), false.into());
+        let set = match o["type"].as_str() {
+            Some("thermo") => Some(("stdout", false)),
+            Some("lammps_dump") => Some(("warmup", true)),
+            _ => None,
+        };
+        if let Some((key, value)) = set {
+            o.insert(key.into(), value.into());
         }
     }
     Scene::from_toml(&toml::to_string(&t).unwrap()).unwrap()
@@ -137,10 +143,17 @@ fn extended_scene_runs_and_writes_its_files() {
         .collect();
     let production = resolved["production_steps"].as_u64().unwrap();
     let warmup = resolved["warmup_steps"].as_u64().unwrap();
-    assert_eq!(rows.len() as u64, production / 2000);
+    // The warm-up's lines, then production's.
+    let warm = rows.iter().take_while(|r| r[0] <= warmup as f64).count();
+    assert_eq!(warm as u64, warmup / 2000);
+    assert_eq!((rows.len() - warm) as u64, production / 2000);
     for (k, r) in rows.iter().enumerate() {
         assert_eq!(r.len(), 11);
-        assert_eq!(r[0], (warmup + 2000 * (k as u64 + 1)) as f64);
+        let step = match k.checked_sub(warm) {
+            None => 2000 * (k as u64 + 1),
+            Some(j) => warmup + 2000 * (j as u64 + 1),
+        };
+        assert_eq!(r[0], step as f64);
         assert!((r[1] - r[0] * dt).abs() < 1e-9 * r[1], "{r:?}");
         assert_eq!(r[2], 1.0 * r[1], "strain = shear_rate * time");
         assert!(
@@ -150,22 +163,33 @@ fn extended_scene_runs_and_writes_its_files() {
         assert!(r[10] >= 0.0 && r[10].fract() == 0.0);
     }
 
-    // Trajectories: a frame at the start of production and one per log line;
-    // the tilt is the Lees-Edwards offset gdot Ly t mod Lx, folded.
+    // Trajectories: a frame at the start of production and one per log line
+    // after it; the LAMMPS dump (warmup = true here) also one per warm-up
+    // line, the start of production not twice. The tilt is the Lees-Edwards
+    // offset gdot Ly t mod Lx, folded.
+    let steps = |rows: &[Vec<f64>]| rows.iter().map(|r| r[0] as u64).collect::<Vec<_>>();
+    let production_frames = [vec![warmup], steps(&rows[warm..])].concat();
+    let mut all_frames = steps(&rows[..warm]);
+    if all_frames.last() != Some(&warmup) {
+        all_frames.push(warmup);
+    }
+    all_frames.extend(&production_frames[1..]);
+    let tilt = |step: u64| fold((l * step as f64 * dt) % l, l);
     let frames = lammps_frames(&read(&dir.join("dump.lammpstrj")), n, l);
-    assert_eq!(frames.len(), rows.len() + 1);
+    assert_eq!(frames.iter().map(|f| f.0).collect::<Vec<_>>(), all_frames);
     for &(step, xy) in &frames {
-        let offset = (l * step as f64 * dt) % l;
-        assert!((xy - fold(offset, l)).abs() < 1e-6, "step {step}: {xy}");
+        assert!((xy - tilt(step)).abs() < 1e-6, "step {step}: {xy}");
         assert!((-0.5 * l..0.5 * l).contains(&xy));
     }
     let xyz = read(&dir.join("trajectory.extxyz"));
     let headers: Vec<&str> = xyz.lines().skip(1).step_by(n + 2).collect();
-    assert_eq!(headers.len(), frames.len());
-    for (h, &(step, xy)) in headers.iter().zip(&frames) {
+    assert_eq!(headers.len(), production_frames.len());
+    for (h, &step) in headers.iter().zip(&production_frames) {
         let lattice = h.split('"').nth(1).unwrap();
         let v = numbers(lattice);
-        assert_eq!(v, [l, 0.0, 0.0, xy, l, 0.0, 0.0, 0.0, l], "{h}");
+        assert_eq!(v[..3], [l, 0.0, 0.0], "{h}");
+        assert!((v[3] - tilt(step)).abs() < 1e-6, "{h}");
+        assert_eq!(v[4..], [l, 0.0, 0.0, 0.0, l], "{h}");
         assert!(h.contains(&format!(" Step={step} ")) && h.ends_with("pbc=\"T T T\""));
     }
     std::fs::remove_dir_all(&dir).unwrap();

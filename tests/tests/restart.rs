@@ -26,6 +26,14 @@ fn physics(summary: &Value) -> (Value, Value, Value) {
 /// output, the checkpoint and when it was taken.
 fn run_checkpointed(p: &mut Prepared) -> (RunOutput, Checkpoint, u64) {
     let every = (p.plan.warmup_steps + p.plan.production_steps) * 2 / 3;
+    let (out, mut saved) = run_checkpointed_every(p, every);
+    assert_eq!(saved.len(), 1);
+    (out, saved.remove(0), every)
+}
+
+/// The whole run, uninterrupted, a checkpoint taken every `every` steps:
+/// its output and the checkpoints.
+fn run_checkpointed_every(p: &mut Prepared, every: u64) -> (RunOutput, Vec<Checkpoint>) {
     let mut saved: Vec<Checkpoint> = Vec::new();
     let outcome = run_from(
         p,
@@ -38,8 +46,7 @@ fn run_checkpointed(p: &mut Prepared) -> (RunOutput, Checkpoint, u64) {
         },
     );
     assert!(outcome.aborted.is_none());
-    assert_eq!(saved.len(), 1);
-    (summarize(p, &outcome), saved.remove(0), every)
+    (summarize(p, &outcome), saved)
 }
 
 /// The rest of a restored run, to its end.
@@ -93,6 +100,11 @@ fn a_resumed_run_writes_its_trajectories_and_logs_as_an_uninterrupted_one() {
     let text = default_scene_with(&[("warmup_strain", "1.0"), ("production_strain", "3.0")])
         + r#"
 [[observers]]
+type = "thermo"
+every = 3000
+stdout = false
+
+[[observers]]
 type = "lammps_dump"
 every = 5000
 
@@ -101,17 +113,12 @@ type = "extxyz"
 every = 7000
 
 [[observers]]
-type = "thermo"
-every = 3000
-stdout = false
-
-[[observers]]
 type = "contact_g0"
 every = 5000
 "#;
     let dir = std::env::temp_dir().join(format!("shearcell-restart-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let files = ["dump.lammpstrj", "trajectory.extxyz"];
+    let files = ["dump.lammpstrj", "trajectory.extxyz", "thermo.csv"];
     let read = |f: &str| std::fs::read(dir.join(f)).unwrap();
     // Uninterrupted, a checkpoint two thirds in (in production) on the way.
     let mut p = prepare_in(scene(&text), Some(&dir)).unwrap();
@@ -123,20 +130,14 @@ every = 5000
     let fresh = || -> Scene { serde_json::from_value(checkpoint().scene).unwrap() };
     // The files now hold frames from after the checkpoint too, as those of a
     // run killed after it would: resuming must drop them, not repeat them.
-    // Reading the scene leaves the files as they are.
+    // Reading the scene and restoring the checkpoint leave the files as they
+    // are; the resumed run cuts them back when it starts.
     let mut q = prepare_in(fresh(), Some(&dir)).unwrap();
-    assert_eq!(files.map(read), written);
     let at = q.restore(checkpoint()).unwrap();
-    for (f, whole) in files.iter().zip(&written) {
-        let cut = read(f);
-        assert!(!cut.is_empty() && cut.len() < whole.len(), "{f}");
-        assert!(whole.starts_with(&cut), "{f}");
-    }
+    assert_eq!(files.map(read), written);
     let resumed = resume(q, at);
     assert_eq!(files.map(read), written);
-    for f in ["thermo.csv", "g_of_r.csv"] {
-        assert_eq!(resumed.files[f], whole.files[f], "{f}");
-    }
+    assert_eq!(resumed.files["g_of_r.csv"], whole.files["g_of_r.csv"]);
     assert_eq!(resumed.summary["contact_g0"], whole.summary["contact_g0"]);
     assert_eq!(resumed.summary["lammps_dump"], whole.summary["lammps_dump"]);
     assert!(whole.summary["lammps_dump"]["frames"].as_u64().unwrap() > 2);
@@ -147,7 +148,7 @@ every = 5000
     assert!(why.contains("fewer than"), "{why}");
     // Files that were there before are left as they were.
     assert_eq!(read(files[0]), b"ITEM: TIMESTEP\n");
-    assert_eq!(read(files[1]), written[1]);
+    assert_eq!(files.map(read)[1..], written[1..]);
     // Resumed into another folder, without the trajectories: refused, and
     // the files the observers made there are gone again.
     let elsewhere = dir.join("elsewhere");
@@ -178,4 +179,54 @@ fn one_and_two_threads_give_the_same_bits() {
     let (one, two) = (on(1), on(2));
     assert_eq!(physics(&one), physics(&two));
     assert!(one["quantities"]["p_yy_reduced"]["mean"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn a_resume_from_the_end_of_the_warmup_writes_its_frames_and_lines_once() {
+    let base = default_scene_with(&[("warmup_strain", "1.0"), ("production_strain", "3.0")]);
+    let plan = prepare(scene(&base)).unwrap().plan;
+    let w = plan.warmup_steps;
+    // A frame and a line at the warm-up's last step, which is also the
+    // state production starts from, and a checkpoint right there.
+    let text = base
+        + &format!(
+            r#"
+[[observers]]
+type = "lammps_dump"
+every = {w}
+warmup = true
+
+[[observers]]
+type = "thermo"
+every = {w}
+stdout = false
+"#
+        );
+    let dir = std::env::temp_dir().join(format!("shearcell-warmup-cp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let files = ["dump.lammpstrj", "thermo.csv"];
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
+    let mut p = prepare_in(scene(&text), Some(&dir)).unwrap();
+    let (_, saved) = run_checkpointed_every(&mut p, w);
+    assert_eq!(saved[0].steps_done, w);
+    let written = files.map(read);
+    let steps: Vec<u64> = (1..=1 + plan.production_steps / w).map(|k| k * w).collect();
+    let frames: Vec<u64> = written[0]
+        .lines()
+        .zip(written[0].lines().skip(1))
+        .filter(|(item, _)| *item == "ITEM: TIMESTEP")
+        .map(|(_, step)| step.parse().unwrap())
+        .collect();
+    assert_eq!(frames, steps, "the production start's frame once");
+    let lines: Vec<u64> = written[1]
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(lines, steps);
+    let mut q = prepare_in(scene(&text), Some(&dir)).unwrap();
+    let at = q.restore(saved.into_iter().next().unwrap()).unwrap();
+    resume(q, at);
+    assert_eq!(files.map(read), written);
+    std::fs::remove_dir_all(&dir).unwrap();
 }

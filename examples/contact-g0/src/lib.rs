@@ -285,17 +285,7 @@ mod tests {
             for r in &mut particles.position {
                 *r = DVec3::new(uniform(), uniform(), uniform()) * edge;
             }
-            let sample = Sample {
-                step: k,
-                time: 0.0,
-                wall_seconds: 0.0,
-                cell: &cell,
-                particles: &particles,
-                pairs: &pairs,
-                dissipated: 0.0,
-                collisions: 0,
-                peculiar: Default::default(),
-            };
+            let sample = Sample::of_state((k, 0.0), &cell, &particles, &pairs);
             if k == 0 {
                 obs.begin(&sample);
             }
