@@ -213,10 +213,25 @@ impl Sweep {
                 );
             }
         }
+        let all = product(&axes);
+        for (k, o) in file.overrides.iter().enumerate() {
+            for (key, wanted) in &o.when {
+                let entry = toml::Table::from_iter([(key.clone(), wanted.clone())]);
+                ensure!(
+                    all.iter().any(|i| matches(&entry, &axes, i)),
+                    "overrides[{k}].when: no state point has {key} = {wanted} (its values: {})",
+                    find_axis(&axes, key).map_or(String::new(), |(_, a)| a.labels.join(", "))
+                );
+            }
+            ensure!(
+                all.iter().any(|i| matches(&o.when, &axes, i)),
+                "overrides[{k}].when: no state point matches all of its entries at once"
+            );
+        }
         let mut points = Vec::new();
         let mut errors = Vec::new();
         let mut ids = BTreeSet::new();
-        for index in product(&axes) {
+        for index in all {
             let id = point_id(&axes, &index);
             ensure!(
                 ids.insert(id.clone()),
@@ -260,10 +275,10 @@ impl Sweep {
         let skipped = self.points.len() - pending.len();
         // Longest first, so the last points to finish are short ones.
         pending.sort_by_key(|p| std::cmp::Reverse(p.cost));
+        ensure!(opts.threads != Some(0), "--threads must be at least 1");
         let threads = opts
             .threads
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-            .max(1);
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         let bar = progress_bar(opts.quiet, pending.iter().map(|p| p.steps).sum());
         let done = AtomicUsize::new(0);
         let message = |done: usize| format!("points {done}/{} ({skipped} skipped)", pending.len());
@@ -885,6 +900,12 @@ mod tests {
         let text = TWO_AXES.replace("when = { nu = 0.1,", "when = { phi = 0.1,");
         let e = format!("{:#}", sweep(&text).unwrap_err());
         assert!(e.contains("`phi` is not an axis"), "{e}");
+        let text = TWO_AXES.replace("when = { nu = 0.1,", "when = { nu = 0.15,");
+        let e = format!("{:#}", sweep(&text).unwrap_err());
+        assert!(
+            e.contains("overrides[0].when: no state point has nu = 0.15 (its values: 0.1, 0.3)"),
+            "{e}"
+        );
         let text = TWO_AXES.replace("key = \"law\"", "key = \"law.e.x\"\nname = \"law\"");
         let e = format!("{:#}", sweep(&text).unwrap_err());
         assert!(e.contains("`law.e` is not a table"), "{e}");
