@@ -245,7 +245,10 @@ fn dispatch(command: Command) -> Result<()> {
                     bar.set_position(p.done);
                 });
             bar.finish_and_clear();
-            print!("{}", report?);
+            let (tables, passed) = report?;
+            print!("{tables}");
+            // A failed validation fails the command, for scripts and CI.
+            anyhow::ensure!(passed, "the validation failed (the rows marked FAIL above)");
             Ok(())
         }
     }
@@ -305,9 +308,14 @@ fn run(
     // The first Ctrl-C stops the run after the stretch of steps it is in,
     // with its results so far (and a checkpoint, with --checkpoint-every); a
     // second one ends the process at once.
+    // A signal sent to the whole process group (`timeout -s INT`, a batch
+    // scheduler) may arrive twice at once: a second one counts only a
+    // second or more after the first.
     static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+    static FIRST: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
     if let Err(e) = ctrlc::set_handler(|| {
-        if INTERRUPTED.swap(true, Ordering::Relaxed) {
+        let first = *FIRST.get_or_init(std::time::Instant::now);
+        if INTERRUPTED.swap(true, Ordering::Relaxed) && first.elapsed().as_secs_f64() >= 1.0 {
             std::process::exit(130);
         }
     }) {
@@ -334,9 +342,20 @@ fn run(
     print!("{}", table::render(&done.summary));
     if let Some(abort @ shearcell_core::run::Abort::Interrupted { .. }) = &done.aborted {
         let summary = dir.join("summary.json");
+        let warmup = &done.summary["config"]["resolved"]["warmup_steps"];
+        let averaged = done.summary["steps"].as_u64() > warmup.as_u64();
+        let results = match averaged {
+            true => format!(
+                "the averages gathered so far are in {} (marked incomplete)",
+                summary.display()
+            ),
+            false => format!(
+                "in the warm-up, before any averages were taken ({} is marked incomplete)",
+                summary.display()
+            ),
+        };
         anyhow::bail!(
-            "{abort}: the averages gathered so far are in {} (marked incomplete); {}",
-            summary.display(),
+            "{abort}: {results}; {}",
             match checkpoint_every {
                 Some(_) => format!("continue with `shearcell run --resume {}`", dir.display()),
                 None => "to be able to continue a run, give it --checkpoint-every N".into(),

@@ -80,6 +80,8 @@ pub struct RunOutput {
     pub summary: Value,
     /// `timeseries.csv` (empty without a `stress` observer: not written).
     pub timeseries: String,
+    /// What `timeseries.csv` leaves out, and why (logged when it is written).
+    pub left_out: Option<String>,
     /// The observers' own small files ([`Report::files`](shearcell_core::observer::Report::files)), by file name.
     pub files: BTreeMap<String, String>,
     /// Why the run stopped early.
@@ -93,6 +95,9 @@ pub struct RunOutput {
 impl RunOutput {
     /// Write `summary.json`, `timeseries.csv` and the observers' files into `dir`.
     pub fn write(&self, dir: &Path) -> Result<()> {
+        if let Some(note) = &self.left_out {
+            tracing::warn!("{note}");
+        }
         write_outputs(dir, &self.summary, &self.timeseries)?;
         for (name, contents) in &self.files {
             if Path::new(name).file_name() != Some(name.as_ref())
@@ -163,6 +168,15 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
         summary[k] = v.clone();
     }
     summary["rigid_limit"] = rigid_limit(p, &summary);
+    let mut warnings: Vec<Value> = summary["rigid_limit"]["warnings"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    if let Some(w) = budget_warning(p, &summary) {
+        tracing::warn!("{w}");
+        warnings.push(w.into());
+    }
+    summary["warnings"] = warnings.into();
     if let Some(e) = p
         .scene
         .law
@@ -184,8 +198,8 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
         });
     }
     let left = left_out(&rep);
-    if !left.is_empty() {
-        tracing::warn!(
+    let left_out = (!left.is_empty()).then(|| {
+        format!(
             "timeseries.csv leaves out {}: {}",
             left.join(", "),
             if rep.series.contains_key("time") {
@@ -193,10 +207,11 @@ pub fn summarize(p: &Prepared, outcome: &RunOutcome) -> RunOutput {
             } else {
                 "no stress observer records the sample times"
             }
-        );
-    }
+        )
+    });
     RunOutput {
         timeseries: timeseries_csv(&rep),
+        left_out,
         files: std::mem::take(&mut rep.files),
         summary,
         aborted: outcome.aborted.clone(),
@@ -246,6 +261,31 @@ fn rigid_limit(p: &Prepared, summary: &Value) -> Value {
     })
 }
 
+/// Largest |energy_budget_closure| (and no more than 5 standard errors) of
+/// a sheared run without a thermostat that passes without a warning.
+pub const BUDGET_CLOSURE: f64 = 0.1;
+
+/// A warning when a sheared run without a thermostat does not dissipate the
+/// shear work it takes in (`energy_budget_closure` beyond
+/// [`BUDGET_CLOSURE`] and 5 standard errors): a time step too coarse for the
+/// contacts, or a run not yet in its steady state.
+fn budget_warning(p: &Prepared, summary: &Value) -> Option<String> {
+    if p.scene.thermostat.is_some() {
+        return None;
+    }
+    let c = &summary["quantities"]["energy_budget_closure"];
+    let (mean, stderr) = (c["mean"].as_f64()?, c["stderr"].as_f64()?);
+    let steps = summary["config"]["resolved"]["steps_per_contact"].as_f64();
+    (mean.abs() > BUDGET_CLOSURE.max(5.0 * stderr)).then(|| {
+        format!(
+            "the energy budget does not close: (shear work - dissipation) / work = {mean:.3} \
+             +- {stderr:.3}: the time step is too coarse for the contacts ({}), or the run is \
+             not yet steady (lengthen run.warmup_strain)",
+            steps.map_or("dt".to_string(), |s| format!("{s:.1} steps per contact"))
+        )
+    })
+}
+
 /// Default output folder for a scene: `out/<name>/`.
 pub fn default_out_dir(scene: &Scene) -> PathBuf {
     PathBuf::from("out").join(&scene.name)
@@ -290,6 +330,13 @@ pub fn write_checkpoint(path: &Path, cp: &Checkpoint) -> Result<()> {
 /// there).
 pub fn load_checkpoint(dir: &Path, out: &Path) -> Result<(Prepared, Resume)> {
     let path = dir.join(CHECKPOINT_FILE);
+    if !path.exists() {
+        bail!(
+            "no {CHECKPOINT_FILE} in {}: a run writes one there with --checkpoint-every N (and \
+             --out {0})",
+            dir.display()
+        );
+    }
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let cp: Checkpoint =

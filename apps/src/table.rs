@@ -94,7 +94,7 @@ pub fn render(summary: &Value) -> String {
         }
         let _ = writeln!(out, "{line}");
     }
-    if let Some(warnings) = summary["rigid_limit"]["warnings"].as_array() {
+    if let Some(warnings) = summary["warnings"].as_array() {
         for w in warnings.iter().filter_map(Value::as_str) {
             let _ = writeln!(out, "warning: {w}");
         }

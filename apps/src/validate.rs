@@ -136,8 +136,10 @@ pub struct ValidateArgs {
     pub out: Option<PathBuf>,
 }
 
-/// Run `shearcell validate`, write its files and return the tables to print.
-pub fn command(args: &ValidateArgs, progress: &mut dyn ProgressSink) -> Result<String> {
+/// Run `shearcell validate`, write its files and return the tables to print,
+/// and whether every row passed (always, for `--convergence`, which has no
+/// verdict).
+pub fn command(args: &ValidateArgs, progress: &mut dyn ProgressSink) -> Result<(String, bool)> {
     let Case::Hoover = args.case;
     if args.convergence {
         let dir = args
@@ -148,12 +150,13 @@ pub fn command(args: &ValidateArgs, progress: &mut dyn ProgressSink) -> Result<S
         let systematic = Systematic::run(progress)?;
         statistical.write(&dir)?;
         systematic.write(&dir)?;
-        return Ok(format!(
+        let tables = format!(
             "{}\n{}\ntables (CSV) and plots (SVG, PNG) in {}\n",
             statistical.render(),
             systematic.render(),
             dir.display()
-        ));
+        );
+        return Ok((tables, true));
     }
     ensure!(
         args.time.is_finite() && args.time > 0.0,
@@ -169,7 +172,7 @@ pub fn command(args: &ValidateArgs, progress: &mut dyn ProgressSink) -> Result<S
         let text = serde_json::to_string_pretty(&validation)?;
         write_atomic(path, text.as_bytes())?;
     }
-    Ok(validation.render())
+    Ok((validation.render(), validation.passes()))
 }
 
 /// The embedded Hoover scene with the given production time.

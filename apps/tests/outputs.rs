@@ -8,6 +8,15 @@ use std::process::Command;
 /// scratch folder named `tag` (with `before` written into `out` first): the
 /// files of `out` afterwards that exist, by name.
 fn run(tag: &str, extra: &str, before: &[(&str, &str)]) -> BTreeMap<String, String> {
+    let text = include_str!("../../scenes/default.toml")
+        .replace("warmup_strain = 20.0", "warmup_strain = 0.5")
+        .replace("production_strain = 100.0", "production_strain = 1.0")
+        + extra;
+    run_scene(tag, &text, before)
+}
+
+/// [`run`] of a scene of its own.
+fn run_scene(tag: &str, text: &str, before: &[(&str, &str)]) -> BTreeMap<String, String> {
     let dir = std::env::temp_dir().join(format!("shearcell-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let out = dir.join("out");
@@ -15,10 +24,6 @@ fn run(tag: &str, extra: &str, before: &[(&str, &str)]) -> BTreeMap<String, Stri
     for (name, text) in before {
         std::fs::write(out.join(name), text).unwrap();
     }
-    let text = include_str!("../../scenes/default.toml")
-        .replace("warmup_strain = 20.0", "warmup_strain = 0.5")
-        .replace("production_strain = 100.0", "production_strain = 1.0")
-        + extra;
     let scene = dir.join("scene.toml");
     std::fs::write(&scene, text).unwrap();
     let status = Command::new(env!("CARGO_BIN_EXE_shearcell"))
@@ -78,4 +83,34 @@ fn the_default_observers_write_a_timeseries_and_a_summary_whose_theory_has_the_m
     let rows: Vec<&str> = lines.collect();
     assert!(rows.len() > 10, "{} rows", rows.len());
     assert!(rows.iter().all(|r| r.split(',').count() == header.len()));
+}
+
+#[test]
+fn a_run_whose_energy_budget_does_not_close_says_so() {
+    let warnings = |k1: &str, run: &str| -> Vec<String> {
+        let text = include_str!("../../scenes/default.toml")
+            .replace("k1 = 1.0e6", k1)
+            .replace("steps_per_contact = 50", run)
+            .replace("warmup_strain = 20.0", "warmup_strain = 5.0")
+            .replace("production_strain = 100.0", "production_strain = 20.0");
+        let files = run_scene("budget", &text, &[]);
+        let summary: serde_json::Value = serde_json::from_str(&files["summary.json"]).unwrap();
+        let list = summary["warnings"].as_array().unwrap();
+        list.iter()
+            .map(|w| w.as_str().unwrap().to_string())
+            .collect()
+    };
+    // Two steps per contact (dt = t_c / 2, forced): the contacts dissipate
+    // about twice the shear work.
+    let coarse = warnings("k1 = 1.0e8", "dt = 1.0e-4\nallow_coarse_dt = true");
+    assert!(
+        coarse
+            .iter()
+            .any(|w| w.contains("energy budget does not close")
+                && w.contains("2.0 steps per contact")),
+        "{coarse:?}"
+    );
+    // Fifty: it closes.
+    let resolved = warnings("k1 = 1.0e6", "steps_per_contact = 50");
+    assert!(resolved.is_empty(), "{resolved:?}");
 }

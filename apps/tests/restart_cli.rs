@@ -88,7 +88,8 @@ fn a_killed_run_resumes_bit_for_bit() {
 
     // Ctrl-C (SIGINT) mid-run: the run stops with its results so far, marked
     // incomplete, and a checkpoint at the stop, from which it resumes to the
-    // same bits.
+    // same bits. The signal comes twice at once, as `timeout -s INT` sends
+    // it to the process and to its group: that is not a second Ctrl-C.
     let interrupted = root.join("interrupted");
     let child = run_until_a_checkpoint(&scene, &interrupted);
     let sent = Command::new("kill")
@@ -96,6 +97,9 @@ fn a_killed_run_resumes_bit_for_bit() {
         .status()
         .unwrap();
     assert!(sent.success());
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
