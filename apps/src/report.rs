@@ -239,9 +239,15 @@ impl Study {
     }
 
     fn find(&self, law: usize, nu: f64, gdot: f64) -> Option<&StatePoint> {
+        self.find_all(law, nu, gdot).next()
+    }
+
+    /// Every point at a state (more than one when a sweep repeats it, with
+    /// other seeds).
+    fn find_all(&self, law: usize, nu: f64, gdot: f64) -> impl Iterator<Item = &StatePoint> {
         self.points
             .iter()
-            .find(|p| p.law == law && close(p.nu, nu) && close(p.gdot, gdot))
+            .filter(move |p| p.law == law && close(p.nu, nu) && close(p.gdot, gdot))
     }
 
     /// Slope of ln P against ln gdot for every (law, solids fraction) with at
@@ -495,6 +501,27 @@ fn read_summaries(dir: &Path, study: &Study) -> BTreeMap<String, Value> {
         .collect()
 }
 
+/// [`pct`] of one run; of several, their mean, count and range.
+fn runs_pct(d: &[f64]) -> String {
+    match d {
+        [] => pct(f64::NAN),
+        [x] => pct(*x),
+        _ => {
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            let (lo, hi) = d.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, &x| {
+                (a.0.min(x), a.1.max(x))
+            });
+            format!(
+                "{} ({} runs, {} to {})",
+                pct(mean),
+                d.len(),
+                pct(lo),
+                pct(hi)
+            )
+        }
+    }
+}
+
 fn pct(x: f64) -> String {
     if x.is_finite() {
         format!("{:+.1} %", 100.0 * x)
@@ -606,8 +633,8 @@ fn slope_section(md: &mut String, study: &Study, slopes: &[Slope]) {
         md,
         "## Slope of ln P against ln gdot (Fig. 1)\n\nWeighted least squares over the shear \
          rates, weights 1/(stderr(P)/P)^2; the error is the slope's standard error from the \
-         points' errors, chi2/dof the fit's reduced chi-squared (n - 2 degrees of freedom \
-         with n rates: none, –, with 2). The paper: 2.0 for nu = 0.1-0.5, lower at high nu, higher at nu = 0.025.\n\n\
+         points' errors, chi2/dof the fit's reduced chi-squared with n - 2 degrees of freedom \
+         for n rates (– for two rates, through which the line passes exactly). The paper: 2.0 for nu = 0.1-0.5, lower at high nu, higher at nu = 0.025.\n\n\
          | law | nu | slope | ± | chi2/dof | rates |\n|---|---|---|---|---|---|"
     );
     for s in slopes {
@@ -670,22 +697,21 @@ fn deviation_section(md: &mut String, study: &Study) {
         for (law, l) in study.laws.iter().enumerate() {
             let Some(e) = l.restitution() else { continue };
             for &g in &study.shear_rates {
-                let devs: Vec<f64> = nus
+                // Every run at each nu (a sweep may repeat a state).
+                let devs: Vec<Vec<f64>> = nus
                     .iter()
                     .map(|&nu| {
                         study
-                            .find(law, nu, g)
-                            .and_then(|p| deviations(study, p, e))
-                            .map_or(f64::NAN, pick)
+                            .find_all(law, nu, g)
+                            .filter_map(|p| deviations(study, p, e))
+                            .map(pick)
+                            .collect()
                     })
                     .collect();
-                let worst = devs
-                    .iter()
-                    .filter(|d| d.is_finite())
-                    .fold(0.0, |a: f64, d| a.max(d.abs()));
+                let worst = devs.iter().flatten().fold(0.0, |a: f64, d| a.max(d.abs()));
                 let _ = write!(md, "| {} | {g} |", l.label());
                 for d in &devs {
-                    let _ = write!(md, " {} |", pct(*d));
+                    let _ = write!(md, " {} |", runs_pct(d));
                 }
                 let _ = writeln!(md, " {:.1} % |", 100.0 * worst);
             }
@@ -795,13 +821,26 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
             mid.len()
         );
     }
+    // The paper's ends of its range: lower slopes at high nu (0.4 and up
+    // here), higher at nu = 0.025 (0.05 and below); a sweep that does not
+    // reach them has nothing to say about them.
     let ends = [
         (
-            study.solids_fractions.last(),
+            study
+                .solids_fractions
+                .last()
+                .filter(|&&nu| nu >= 0.4 - 1e-9),
             "below 2 (enduring contacts)",
             -1.0,
         ),
-        (study.solids_fractions.first(), "above 2", 1.0),
+        (
+            study
+                .solids_fractions
+                .first()
+                .filter(|&&nu| nu <= 0.05 + 1e-9),
+            "above 2",
+            1.0,
+        ),
     ];
     for (nu, paper, sign) in ends {
         let Some(&nu) = nu else { continue };
@@ -839,10 +878,13 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
                     Some((nu, study.value(study.find(law, nu, g)?, "p_yy_reduced")?.0))
                 })
                 .collect();
+            // A minimum needs a point on either side (solids fractions
+            // ascend): series of fewer than three say nothing of it.
+            if values.len() < 3 {
+                continue;
+            }
             let min = (0..values.len()).min_by(|&a, &b| values[a].1.total_cmp(&values[b].1));
             match min {
-                // A minimum needs a point on either side (solids fractions
-                // ascend).
                 Some(k) if k > 0 && k + 1 < values.len() => {
                     let nu = values[k].0;
                     series += 1;
@@ -860,18 +902,21 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &c| {
             (a.0.min(c), a.1.max(c))
         });
+    let where_minima: Vec<String> = minima
+        .iter()
+        .map(|(nu, n)| format!("{n} at nu = {nu}"))
+        .collect();
     let _ = writeln!(
         md,
         "- **Minimum of p_yy* near nu = 0.15, where the kinetic and collisional parts cross \
-         (Fig. 4)**: {} ({near} of {series} (law, gdot) series have their smallest p_yy* at \
-         nu = 0.1-0.2: {}{}). The kinetic and collisional parts of p_yy cross at nu = {} in {} \
-         series.",
+         (Fig. 4)**: {} ({near} of {series} (law, gdot) series with a minimum inside their \
+         three or more solids fractions have it at nu = 0.1-0.2{}{}). {}.",
         verdict(near, series),
-        minima
-            .iter()
-            .map(|(nu, n)| format!("{n} at nu = {nu}"))
-            .collect::<Vec<_>>()
-            .join(", "),
+        if where_minima.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", where_minima.join(", "))
+        },
         if at_an_end > 0 {
             format!(
                 "; {at_an_end} more have it at an end of their solids fractions, no minimum \
@@ -881,11 +926,14 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
             String::new()
         },
         if crossings.is_empty() {
-            "–".into()
+            "The kinetic and collisional parts of p_yy cross in none of the series".to_string()
         } else {
-            format!("{lo:.3}-{hi:.3}")
-        },
-        crossings.len()
+            format!(
+                "The kinetic and collisional parts of p_yy cross at nu = {lo:.3}-{hi:.3} in {} \
+                 series",
+                crossings.len()
+            )
+        }
     );
     // 3. Agreement with Lun et al. within the paper's bounds.
     for (law, l) in study.laws.iter().enumerate() {
@@ -928,7 +976,13 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
     }
     // 4. Normal-stress differences.
     let lowest = study.shear_rates.first().copied().unwrap_or(f64::NAN);
-    if let Some(&nu0) = study.solids_fractions.first() {
+    let dense_nu = |nu: f64| (0.3 - 1e-9..=0.5 + 1e-9).contains(&nu);
+    // A low nu (below 0.3) to set against the dense ones.
+    let low = study
+        .solids_fractions
+        .first()
+        .filter(|&&nu| nu < 0.3 - 1e-9 && study.solids_fractions.iter().any(|&d| dense_nu(d)));
+    if let Some(&nu0) = low {
         let n1_at = |law: usize, pick: &dyn Fn(f64) -> bool| {
             study
                 .points
@@ -947,7 +1001,7 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
             else {
                 continue;
             };
-            let dense = n1_at(law, &|nu| (0.3 - 1e-9..=0.5 + 1e-9).contains(&nu));
+            let dense = n1_at(law, &dense_nu);
             large += usize::from(m > 2.0 * dense);
             parts.push(format!(
                 "{}: {m:.3} ± {e:.3} (at most {dense:.3} at nu = 0.3-0.5)",
@@ -963,37 +1017,37 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
             parts.len(),
             parts.join("; ")
         );
-        let n2: Vec<(&StatePoint, f64)> = study
-            .points
-            .iter()
-            .filter_map(|p| Some((p, study.value(p, "n2_over_p")?.0.abs())))
-            .collect();
-        let small = n2.iter().filter(|(_, v)| *v < 0.1).count();
-        let mut over: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
-        for (p, _) in n2.iter().filter(|(_, v)| *v >= 0.1) {
-            over.entry(p.law).or_default().push(p.nu);
-        }
-        let where_over: Vec<String> = over
-            .iter()
-            .map(|(&law, nus)| {
-                let nus = distinct(nus.iter().copied());
-                format!("{} at nu = {}", study.laws[law].label(), list(&nus))
-            })
-            .collect();
-        let _ = writeln!(
-            md,
-            "- **Second difference (p_yy - p_zz)/p under 0.1 for almost all points**: {} ({small} \
-             of {} points; largest {:.3}{}).",
-            verdict(usize::from(10 * small >= 9 * n2.len()), 1),
-            n2.len(),
-            n2.iter().fold(0.0, |a: f64, (_, b)| a.max(*b)),
-            if where_over.is_empty() {
-                String::new()
-            } else {
-                format!("; 0.1 or more for {}", where_over.join("; "))
-            }
-        );
     }
+    let n2: Vec<(&StatePoint, f64)> = study
+        .points
+        .iter()
+        .filter_map(|p| Some((p, study.value(p, "n2_over_p")?.0.abs())))
+        .collect();
+    let small = n2.iter().filter(|(_, v)| *v < 0.1).count();
+    let mut over: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for (p, _) in n2.iter().filter(|(_, v)| *v >= 0.1) {
+        over.entry(p.law).or_default().push(p.nu);
+    }
+    let where_over: Vec<String> = over
+        .iter()
+        .map(|(&law, nus)| {
+            let nus = distinct(nus.iter().copied());
+            format!("{} at nu = {}", study.laws[law].label(), list(&nus))
+        })
+        .collect();
+    let _ = writeln!(
+        md,
+        "- **Second difference (p_yy - p_zz)/p under 0.1 for almost all points**: {} ({small} \
+         of {} points; largest {:.3}{}).",
+        verdict(usize::from(10 * small >= 9 * n2.len()), 1),
+        n2.len(),
+        n2.iter().fold(0.0, |a: f64, (_, b)| a.max(*b)),
+        if where_over.is_empty() {
+            String::new()
+        } else {
+            format!("; 0.1 or more for {}", where_over.join("; "))
+        }
+    );
     // 5. Friction at e = 0.95.
     for (law, l) in study.laws.iter().enumerate() {
         let Some(e) = l.restitution().filter(|e| close(*e, 0.95)) else {
@@ -1227,11 +1281,25 @@ fn evidence_section(md: &mut String, study: &Study, summaries: &BTreeMap<String,
             .unwrap_or(f64::NAN);
         let g0 = RadialDistribution::CarnahanStarling.at(nu);
         let mfp = 1.0 / (6.0 * std::f64::consts::SQRT_2 * nu * g0);
+        // A free path of a tenth of the cell or more: the cell is small
+        // against the motion between collisions.
+        let reading = if mfp >= 0.1 * edge {
+            format!(
+                "a particle crosses a good part of the {n}-sphere cell between collisions, so \
+                 the cell's size constrains the flow there"
+            )
+        } else {
+            format!(
+                "{:.0} % of the edge, so between collisions a particle stays well inside the \
+                 {n}-sphere cell",
+                100.0 * mfp / edge
+            )
+        };
         let _ = writeln!(
             md,
-            "### System size\n\nAt nu = {nu} the cell edge is {edge:.2} sigma and the hard-sphere \
-             mean free path 1/(6 sqrt(2) nu g0) = {mfp:.2} sigma: a particle crosses a good part of \
-             the {n}-sphere cell between collisions, so the cell's size constrains the flow there.\n"
+            "### System size\n\nAt nu = {nu} (the lowest solids fraction) the cell edge is \
+             {edge:.2} sigma and the hard-sphere mean free path 1/(6 sqrt(2) nu g0) = {mfp:.2} \
+             sigma: {reading}.\n"
         );
     }
 }

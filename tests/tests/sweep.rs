@@ -155,14 +155,24 @@ fn sweep_writes_results_resumes_and_reports() {
         // Two rates leave the fit no degree of freedom.
         assert_eq!(cells[5], "–", "{row}");
     }
-    // With solids fractions 0.2 and 0.3 only, no series has a minimum inside
-    // its range: the paper's minimum near 0.15 is not tested, not reproduced.
+    // With solids fractions 0.2 and 0.3 only, no series has three, so none
+    // can have a minimum inside its range: the paper's minimum near 0.15 is
+    // not tested, not reproduced.
     let minimum = md
         .lines()
         .find(|l| l.contains("Minimum of p_yy*"))
         .unwrap_or_else(|| panic!("no minimum finding in\n{md}"));
     assert!(
-        minimum.contains("**: No data") && minimum.contains("at an end"),
+        minimum.contains("**: No data (0 of 0 (law, gdot) series")
+            && !minimum.contains("at an end"),
         "{minimum}"
+    );
+    // Nor the slopes at the paper's ends of nu (0.5 and 0.025): no such
+    // findings from 0.2 and 0.3.
+    assert!(!md.contains("- **Slope at nu ="), "{md}");
+    // The first normal-stress difference at low nu: 0.2 against 0.3.
+    assert!(
+        md.contains("(p_xx - p_yy)/p at nu = 0.2, gdot = 1 more than twice its largest value at nu = 0.3-0.5"),
+        "{md}"
     );
 }
