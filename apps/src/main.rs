@@ -372,6 +372,7 @@ fn run(
             dir.join(runner::LAST_GOOD_FILE).display()
         );
     }
+    runner::remove_finished_checkpoint(&dir)?;
     println!(
         "\n{} steps, simulated time {:.3}, wall time {:.2} s; results in {}",
         done.summary["steps"],
@@ -427,7 +428,8 @@ fn sweep(
     }
     anyhow::ensure!(
         outcome.failed.is_empty(),
-        "{} state points failed; run the sweep again to retry them",
+        "{} state points failed (above); a run fails again the same way until its scene \
+         changes: mend the sweep file and run it again (finished points are kept)",
         outcome.failed.len()
     );
     Ok(())

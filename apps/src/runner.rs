@@ -4,6 +4,7 @@ use crate::output::{left_out, timeseries_csv, write_atomic};
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use shearcell_core::config::Scene;
+use shearcell_core::law_spec::COARSEST_STEP;
 use shearcell_core::observer::Estimate;
 use shearcell_core::prepare::{Prepared, prepare_in};
 use shearcell_core::run::{
@@ -255,8 +256,9 @@ fn rigid_limit(p: &Prepared, summary: &Value) -> Value {
         "shear_rate_times_contact_time": gdot_tc,
         "largest_overlap_over_diameter": overlap,
         "time_fraction_in_contact": contact_fraction,
-        // Null for a law without a contact time: no rigid limit to be near.
-        "rigid": t_c.map(|_| warnings.is_empty()),
+        // Null for a law without a contact time (no rigid limit to be near),
+        // and when no observer measured the overlaps (no `energy`).
+        "rigid": t_c.filter(|_| overlap.is_some()).map(|_| warnings.is_empty()),
         "warnings": warnings,
     })
 }
@@ -268,20 +270,30 @@ pub const BUDGET_CLOSURE: f64 = 0.1;
 /// A warning when a sheared run without a thermostat does not dissipate the
 /// shear work it takes in (`energy_budget_closure` beyond
 /// [`BUDGET_CLOSURE`] and 5 standard errors): a time step too coarse for the
-/// contacts, or a run not yet in its steady state.
+/// contacts (coarser than [`COARSEST_STEP`] contact times), or a run not yet
+/// in its steady state.
 fn budget_warning(p: &Prepared, summary: &Value) -> Option<String> {
     if p.scene.thermostat.is_some() {
         return None;
     }
     let c = &summary["quantities"]["energy_budget_closure"];
     let (mean, stderr) = (c["mean"].as_f64()?, c["stderr"].as_f64()?);
-    let steps = summary["config"]["resolved"]["steps_per_contact"].as_f64();
+    // A time step coarser than the engine takes unasked is the likely cause;
+    // finer, a run not yet steady.
+    let coarse = summary["config"]["resolved"]["steps_per_contact"]
+        .as_f64()
+        .filter(|&s| s * COARSEST_STEP < 1.0);
     (mean.abs() > BUDGET_CLOSURE.max(5.0 * stderr)).then(|| {
+        let cause = match coarse {
+            Some(s) => format!(
+                "the time step is too coarse for the contacts ({s:.1} steps per contact, \
+                 forced with allow_coarse_dt)"
+            ),
+            None => "the run is not yet steady (lengthen run.warmup_strain)".to_string(),
+        };
         format!(
             "the energy budget does not close: (shear work - dissipation) / work = {mean:.3} \
-             +- {stderr:.3}: the time step is too coarse for the contacts ({}), or the run is \
-             not yet steady (lengthen run.warmup_strain)",
-            steps.map_or("dt".to_string(), |s| format!("{s:.1} steps per contact"))
+             +- {stderr:.3}: {cause}"
         )
     })
 }
@@ -299,6 +311,12 @@ pub const LAST_GOOD_FILE: &str = "last_good_state.json";
 /// Write a value as JSON, atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     write_atomic(path, serde_json::to_string(value)?.as_bytes())
+}
+
+/// After a run into `dir` finished: remove its checkpoint, so that a
+/// `--resume` of the folder does not run its end again.
+pub fn remove_finished_checkpoint(dir: &Path) -> Result<()> {
+    remove_if_present(&dir.join(CHECKPOINT_FILE)).map(|_| ())
 }
 
 /// Before a fresh run into `dir`: remove a checkpoint an earlier run left
@@ -331,6 +349,16 @@ pub fn write_checkpoint(path: &Path, cp: &Checkpoint) -> Result<()> {
 pub fn load_checkpoint(dir: &Path, out: &Path) -> Result<(Prepared, Resume)> {
     let path = dir.join(CHECKPOINT_FILE);
     if !path.exists() {
+        let finished = std::fs::read_to_string(dir.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+            .is_some_and(|s| s["complete"] == true);
+        if finished {
+            bail!(
+                "the run in {} finished (its summary.json is complete): nothing to resume",
+                dir.display()
+            );
+        }
         bail!(
             "no {CHECKPOINT_FILE} in {}: a run writes one there with --checkpoint-every N (and \
              --out {0})",

@@ -550,7 +550,10 @@ fn build_point(
     }
     table.insert("name".into(), toml::Value::String(id.to_string()));
     let scene_toml = toml::to_string(&table).context("writing the point's scene")?;
-    let scene = Scene::from_toml(&scene_toml)?;
+    let scene = Scene::from_toml(&scene_toml).context(
+        "in the point's scene (the base scene with [set], the axis values and the overrides \
+         merged in; line numbers are of that merged text)",
+    )?;
     let config = serde_json::to_value(&scene)?;
     let prepared = prepare(scene)?;
     let steps = prepared.plan.warmup_steps + prepared.plan.production_steps;

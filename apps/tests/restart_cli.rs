@@ -85,6 +85,19 @@ fn a_killed_run_resumes_bit_for_bit() {
         .unwrap();
     assert!(ok.success());
     assert_eq!(physics(&killed), physics(&whole));
+    // Finished: its checkpoint is gone, and a second resume says so rather
+    // than running the end again.
+    assert!(!checkpoint.exists());
+    let again = shearcell()
+        .args(["run", "--quiet", "--resume"])
+        .arg(&killed)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        !again.status.success() && err.contains("finished") && err.contains("nothing to resume"),
+        "{err}"
+    );
 
     // Ctrl-C (SIGINT) mid-run: the run stops with its results so far, marked
     // incomplete, and a checkpoint at the stop, from which it resumes to the
