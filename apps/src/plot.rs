@@ -145,10 +145,13 @@ impl Axis {
         if lo > hi {
             (lo, hi) = (0.0, 1.0);
         }
-        let pad = if hi > lo {
-            0.05 * (hi - lo)
-        } else {
-            0.5 * lo.abs().max(if log { 0.5 } else { 1.0 })
+        // One value: a tenth of it either side (half a decade on a log
+        // axis, one unit about zero).
+        let pad = match (hi > lo, log) {
+            (true, _) => 0.05 * (hi - lo),
+            (false, true) => 0.5,
+            (false, false) if lo == 0.0 => 1.0,
+            (false, false) => 0.1 * lo.abs(),
         };
         let range = lo - pad..hi + pad;
         let ticks = if log {
@@ -423,6 +426,10 @@ mod tests {
             x.range
         );
         assert_eq!(x.label(2f64.log10()), "2");
+        // One value: a tenth of it either side, ticks inside.
+        let one = Axis::covering(false, [0.3, 0.3].into_iter());
+        assert!((one.range.start - 0.27).abs() < 1e-12 && (one.range.end - 0.33).abs() < 1e-12);
+        assert!(!one.ticks.is_empty() && one.ticks.iter().all(|t| one.range.contains(t)));
     }
 
     #[test]

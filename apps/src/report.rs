@@ -389,10 +389,14 @@ fn against_nu(study: &Study, q: &Quantity) -> Figure {
         }
     }
     if let Some(theory) = q.theory {
-        let (lo, hi) = (
+        let (mut lo, mut hi) = (
             study.solids_fractions.first().copied().unwrap_or(0.01),
             study.solids_fractions.last().copied().unwrap_or(0.6),
         );
+        if hi - lo < 1e-9 {
+            // One solids fraction: the curve a tenth of it either side.
+            (lo, hi) = (0.9 * lo, 1.1 * hi);
+        }
         for l in &study.laws {
             let Some(e) = l.restitution() else { continue };
             let points = (0..=120)
