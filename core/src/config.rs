@@ -238,7 +238,8 @@ impl Scene {
     /// Parse a scene from TOML text; its name must be a plain folder name
     /// (the default output folder is `out/<name>/`).
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let scene: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let scene: Self = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse(with_quoted_keys(text, e.to_string())))?;
         let n = scene.name.as_str();
         if n.is_empty() || n == "." || n == ".." || n.contains(['/', '\\']) {
             return Err(ConfigError::invalid(
@@ -249,5 +250,70 @@ impl Scene {
             ));
         }
         Ok(scene)
+    }
+}
+
+/// A value a serde error quotes: `invalid type: string "1e6", expected f64`
+/// gives `("string", "1e6")`.
+fn quoted_value(message: &str) -> Option<(&str, &str)> {
+    let (_, rest) = message
+        .split_once("invalid type: ")
+        .or_else(|| message.split_once("invalid value: "))?;
+    let open = rest.find(['"', '`'])?;
+    let close = rest[open + 1..].find(&rest[open..=open])? + open + 1;
+    Some((rest[..open].trim(), &rest[open + 1..close]))
+}
+
+/// Whether a TOML value is the one a serde error quotes.
+fn is_quoted(v: &toml::Value, (kind, text): (&str, &str)) -> bool {
+    match v {
+        toml::Value::String(s) => kind == "string" && s == text,
+        toml::Value::Integer(i) => kind == "integer" && i.to_string() == text,
+        toml::Value::Float(f) => kind == "floating point" && text.parse() == Ok(*f),
+        toml::Value::Boolean(b) => kind == "boolean" && b.to_string() == text,
+        _ => false,
+    }
+}
+
+/// An error inside a table read by its `type` (`[law]`, `[initial]`,
+/// `[[observers]]`) points at the table's header, not at the key (the
+/// table is read whole before its type is known): name the keys whose value
+/// the error quotes.
+fn with_quoted_keys(text: &str, message: String) -> String {
+    let at_a_header = message.lines().any(|l| {
+        l.split_once(" | ").is_some_and(|(n, rest)| {
+            n.trim().parse::<u32>().is_ok() && rest.trim_start().starts_with('[')
+        })
+    });
+    let (Some(quoted), true, Ok(doc)) = (
+        quoted_value(&message),
+        at_a_header,
+        text.parse::<toml::Table>(),
+    ) else {
+        return message;
+    };
+    let mut keys = Vec::new();
+    for (name, item) in &doc {
+        let tables: Vec<(String, &toml::Table)> = match item {
+            toml::Value::Table(t) => vec![(format!("[{name}]"), t)],
+            toml::Value::Array(list) => list
+                .iter()
+                .enumerate()
+                .filter_map(|(k, v)| Some((format!("[[{name}]] number {}", k + 1), v.as_table()?)))
+                .collect(),
+            _ => Vec::new(),
+        };
+        for (table, t) in tables {
+            keys.extend(
+                t.iter()
+                    .filter(|(_, v)| is_quoted(v, quoted))
+                    .map(|(key, v)| format!("`{key} = {v}` in {table}")),
+            );
+        }
+    }
+    if keys.is_empty() {
+        message
+    } else {
+        format!("{}\n(at {})", message.trim_end(), keys.join(", "))
     }
 }
