@@ -68,6 +68,20 @@ const ROWS: &[(&str, &str, &str)] = &[
     ("solids fraction", "solids_fraction", ""),
 ];
 
+/// Rows in the scene's own units, not reduced.
+const UNREDUCED: &[&str] = &[
+    "velocity_sq_x",
+    "kinetic_energy_density",
+    "collision_rate",
+    "shear_work_rate",
+];
+
+/// Their units, under the table.
+const UNITS_NOTE: &str = "(p_ij* and p* are over rho_p sigma^2 gdot^2, T* over (sigma gdot)^2; \
+     <c_i^2>, the energy densities, the energy per particle, the collision rate and the work and \
+     dissipation rates are in the scene's units: velocity^2, energy/volume, energy, 1/time, \
+     energy/(time volume))";
+
 /// Format the table for a summary (as written to `summary.json`).
 pub fn render(summary: &Value) -> String {
     let mut out = String::new();
@@ -93,6 +107,9 @@ pub fn render(summary: &Value) -> String {
             let _ = write!(line, "   {t:>10.4}");
         }
         let _ = writeln!(out, "{line}");
+    }
+    if UNREDUCED.iter().any(|name| q.get(*name).is_some()) {
+        let _ = writeln!(out, "{UNITS_NOTE}");
     }
     if let Some(warnings) = summary["warnings"].as_array() {
         for w in warnings.iter().filter_map(Value::as_str) {
