@@ -20,7 +20,7 @@
 //! | `step` | `Step` | steps since the start of the run |
 //! | `time` | `Time` | simulated time |
 //! | `strain` | `Strain` | `gdot * time` |
-//! | `temperature` | `Temp` | granular temperature `T = <c^2>/3` (mass-weighted: `sum m c^2 / (3 sum m)`) |
+//! | `temperature_reduced` | `Temp*` | granular temperature `T = <c^2>/3` (mass-weighted: `sum m c^2 / (3 sum m)`) over `(sigma gdot)^2`, the summary's `T*` (unreduced `temperature` and `Temp` when `gdot = 0`) |
 //! | `kinetic_energy_per_particle` | `KinEng` | `sum (1/2) m c^2 / N` (peculiar) |
 //! | `potential_energy_per_particle` | `PotEng` | energy stored in the pairs `/ N` |
 //! | `p_xx_reduced` ... `p_xy_reduced` | `Pxx*` ... `Pxy*` | instantaneous stresses over `rho_p sigma^2 gdot^2` (unreduced `p_xx` ... and `Pxx` ... when `gdot = 0`) |
@@ -68,30 +68,40 @@ impl ObserverSpec for ThermoSpec {
     fn build(&self, ctx: &ObserverContext) -> Box<dyn Observer> {
         let reduced = ctx.shear_rate > 0.0;
         let suffix = if reduced { "_reduced" } else { "" };
+        let star = if reduced { "*" } else { "" };
         let mut names: Vec<String> = [
             "step",
             "time",
             "strain",
-            "temperature",
+            &format!("temperature{suffix}"),
             "kinetic_energy_per_particle",
             "potential_energy_per_particle",
         ]
         .map(String::from)
         .into();
-        let mut header: Vec<String> = ["Step", "Time", "Strain", "Temp", "KinEng", "PotEng"]
-            .map(String::from)
-            .into();
+        let mut header: Vec<String> = [
+            "Step",
+            "Time",
+            "Strain",
+            &format!("Temp{star}"),
+            "KinEng",
+            "PotEng",
+        ]
+        .map(String::from)
+        .into();
         for (a, b) in STRESS {
             let (ra, rb) = (crate::record::AXES[a], crate::record::AXES[b]);
             names.push(format!("p_{ra}{rb}{suffix}"));
-            header.push(format!("P{ra}{rb}{}", if reduced { "*" } else { "" }));
+            header.push(format!("P{ra}{rb}{star}"));
         }
         names.push("contacts".into());
         header.push("Contacts".into());
-        let stress_unit = if reduced {
-            ctx.material_density * (ctx.diameter * ctx.shear_rate).powi(2)
+        // Reduced as the summary's T* and p_ij*.
+        let (temperature_unit, stress_unit) = if reduced {
+            let t = (ctx.diameter * ctx.shear_rate).powi(2);
+            (t, ctx.material_density * t)
         } else {
-            1.0
+            (1.0, 1.0)
         };
         Box::new(Thermo {
             every: self.every,
@@ -105,6 +115,7 @@ impl ObserverSpec for ThermoSpec {
                 .map(|dir| Stream::open("thermo", FILE, Some(dir))),
             columns: Columns::new(names),
             header_due: true,
+            temperature_unit,
             stress_unit,
             ctx: ctx.clone(),
         })
@@ -129,6 +140,7 @@ pub struct Thermo {
     columns: Columns,
     /// The header goes on stdout before the next line.
     header_due: bool,
+    temperature_unit: f64,
     stress_unit: f64,
     ctx: ObserverContext,
 }
@@ -205,7 +217,7 @@ impl Observer for Thermo {
             s.step as f64,
             s.time,
             self.ctx.shear_rate * s.time,
-            twice_ke / (3.0 * n * self.ctx.mass),
+            twice_ke / (3.0 * n * self.ctx.mass * self.temperature_unit),
             0.5 * twice_ke / n,
             s.pairs.stored_energy / n,
         ];
@@ -322,7 +334,7 @@ mod tests {
             "kept until the run starts"
         );
         log.start();
-        let header = "step,time,strain,temperature,kinetic_energy_per_particle,\
+        let header = "step,time,strain,temperature_reduced,kinetic_energy_per_particle,\
                       potential_energy_per_particle,p_xx_reduced,p_yy_reduced,p_zz_reduced,\
                       p_xy_reduced,contacts\n";
         assert_eq!(read(&here), header);
@@ -360,6 +372,32 @@ mod tests {
         resumed.report(&mut report);
         assert_eq!(report.extra["thermo"]["lines"], 3);
         std::fs::remove_dir_all(&base).unwrap();
+    }
+
+    #[test]
+    fn temperature_and_stresses_are_reduced_as_in_the_summary() {
+        // One sphere of eight moving at c = (0, 2, 0) against the flow; at
+        // gdot = 2, sigma = 1: T = 4/24 over (sigma gdot)^2 = 4, p_yy = 4/V
+        // over rho_p (sigma gdot)^2 = 4.
+        let ctx = ObserverContext {
+            shear_rate: 2.0,
+            ..context(None)
+        };
+        let mut log = spec().build(&ctx);
+        let cell = LeesEdwardsCell::new(DVec3::splat(2.0), 2.0);
+        let mut p = Particles::uniform(8, 1.0, 1.0);
+        p.velocity[0] = DVec3::new(0.0, 2.0, 0.0);
+        let pairs = PairTotals::default();
+        log.observe(&Sample::of_state((10, 0.01), &cell, &p, &pairs));
+        let saved = log.save().unwrap();
+        let names = saved["columns"]["names"].as_array().unwrap();
+        let value = |name: &str| {
+            let k = names.iter().position(|n| n == name).unwrap();
+            saved["columns"]["data"][k][0].as_f64().unwrap()
+        };
+        assert!((value("temperature_reduced") - 4.0 / 24.0 / 4.0).abs() < 1e-15);
+        assert!((value("p_yy_reduced") - 0.4 / 4.0).abs() < 1e-15);
+        assert!((value("kinetic_energy_per_particle") - 0.25).abs() < 1e-15);
     }
 
     #[test]

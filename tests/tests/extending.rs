@@ -134,7 +134,7 @@ fn extended_scene_runs_and_writes_its_files() {
     assert_eq!(
         lines.next(),
         Some(
-            "step,time,strain,temperature,kinetic_energy_per_particle,potential_energy_per_particle,\
+            "step,time,strain,temperature_reduced,kinetic_energy_per_particle,potential_energy_per_particle,\
              p_xx_reduced,p_yy_reduced,p_zz_reduced,p_xy_reduced,contacts"
         )
     );
