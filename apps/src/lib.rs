@@ -14,6 +14,7 @@
 
 pub mod bench;
 pub mod check;
+pub mod cli;
 pub mod cores;
 pub mod output;
 pub mod plot;
