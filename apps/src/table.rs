@@ -8,7 +8,17 @@ pub fn with_error(mean: f64, stderr: f64) -> String {
     if !stderr.is_finite() || stderr <= 0.0 {
         return format!("{mean:.5}");
     }
-    let digits = (-(stderr.log10().floor()) as i64 + 1).clamp(0, 12) as usize;
+    let digits = -(stderr.log10().floor()) as i64 + 1;
+    if digits > 6 {
+        // Tiny errors in a power of ten of the larger of the two:
+        // (2.529 ± 0.018)e-6, not 0.000002529 ± 0.000000018.
+        let power = mean.abs().max(stderr).log10().floor() as i32;
+        let scale = 10f64.powi(power);
+        let digits = (i64::from(power) + digits).clamp(0, 12) as usize;
+        let (m, s) = (mean / scale, stderr / scale);
+        return format!("({m:.digits$} ± {s:.digits$})e{power}");
+    }
+    let digits = digits.clamp(0, 12) as usize;
     format!("{mean:.digits$} ± {stderr:.digits$}")
 }
 
@@ -68,19 +78,11 @@ const ROWS: &[(&str, &str, &str)] = &[
     ("solids fraction", "solids_fraction", ""),
 ];
 
-/// Rows in the scene's own units, not reduced.
-const UNREDUCED: &[&str] = &[
-    "velocity_sq_x",
-    "kinetic_energy_density",
-    "collision_rate",
-    "shear_work_rate",
-];
-
-/// Their units, under the table.
+/// The units of the rows, under the table.
 const UNITS_NOTE: &str = "(p_ij* and p* are over rho_p sigma^2 gdot^2, T* over (sigma gdot)^2; \
-     <c_i^2>, the energy densities, the energy per particle, the collision rate and the work and \
-     dissipation rates are in the scene's units: velocity^2, energy/volume, energy, 1/time, \
-     energy/(time volume))";
+     R, the ratios, the closure and g0 have no unit; the other rows are in the scene's units: \
+     <c_i^2> velocity^2, the energy densities energy/volume, the collision rate 1/time, the work \
+     and dissipation rates energy/(time volume))";
 
 /// Format the table for a summary (as written to `summary.json`).
 pub fn render(summary: &Value) -> String {
@@ -108,7 +110,17 @@ pub fn render(summary: &Value) -> String {
         }
         let _ = writeln!(out, "{line}");
     }
-    if UNREDUCED.iter().any(|name| q.get(*name).is_some()) {
+    // Every other quantity of the summary (an observer of the user's own
+    // among them), by its name.
+    let others = q
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(name, _)| !ROWS.iter().any(|(_, row, _)| row == name));
+    for (name, e) in others {
+        let _ = writeln!(out, "{name:<28} {:>26}", estimate(e, &mut marked));
+    }
+    if q.as_object().is_some_and(|o| !o.is_empty()) {
         let _ = writeln!(out, "{UNITS_NOTE}");
     }
     if let Some(warnings) = summary["warnings"].as_array() {
@@ -166,5 +178,13 @@ mod tests {
         assert!(marked.contains(NO_PLATEAU_NOTE));
         let clean = render(&summary(true));
         assert!(!clean.contains('†'), "{clean}");
+    }
+
+    #[test]
+    fn tiny_errors_are_written_in_a_power_of_ten() {
+        assert_eq!(with_error(2.529e-6, 1.8e-8), "(2.529 ± 0.018)e-6");
+        assert_eq!(with_error(-3.3138e-13, 1.349e-14), "(-3.31 ± 0.13)e-13");
+        assert_eq!(with_error(0.5189, 0.0007), "0.51890 ± 0.00070");
+        assert_eq!(with_error(5416.0, 126.0), "5416 ± 126");
     }
 }

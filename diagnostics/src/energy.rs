@@ -10,6 +10,8 @@
 //!   `-p_xy gdot`, equals the dissipation rate per volume. Both are reported
 //!   (`shear_work_rate`, `dissipation_rate`), and their relative difference
 //!   `energy_budget_closure = (work - dissipation) / work`.
+//! * `contacts_per_particle`: pairs with a non-zero force per particle (half
+//!   the mean coordination number: each contact touches two particles).
 //! * `largest_overlap_over_diameter`: the largest pair overlap over all samples,
 //!   in diameters (how close the run is to the rigid limit).
 
