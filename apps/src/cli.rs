@@ -174,7 +174,9 @@ fn init_logging(verbose: u8) {
         .with_writer(std::io::stderr)
         // No colour codes in a log piped to a file.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+        // A binary of the user's own may have set up its logging already.
+        .try_init()
+        .ok();
 }
 
 fn dispatch(command: Command) -> Result<()> {

@@ -882,6 +882,7 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
                     Some((nu, study.value(study.find(law, nu, g)?, "p_yy_reduced")?.0))
                 })
                 .collect();
+            crossings.extend(crossing(study, law, g));
             // A minimum needs a point on either side (solids fractions
             // ascend): series of fewer than three say nothing of it.
             if values.len() < 3 {
@@ -898,7 +899,6 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
                 Some(_) => at_an_end += 1,
                 None => {}
             }
-            crossings.extend(crossing(study, law, g));
         }
     }
     let (lo, hi) = crossings
@@ -1006,6 +1006,10 @@ fn findings_section(md: &mut String, study: &Study, slopes: &[Slope]) {
                 continue;
             };
             let dense = n1_at(law, &dense_nu);
+            if dense == 0.0 {
+                // No point of this law at nu = 0.3-0.5 to set it against.
+                continue;
+            }
             large += usize::from(m > 2.0 * dense);
             parts.push(format!(
                 "{}: {m:.3} ± {e:.3} (at most {dense:.3} at nu = 0.3-0.5)",

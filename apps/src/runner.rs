@@ -257,8 +257,13 @@ fn rigid_limit(p: &Prepared, summary: &Value) -> Value {
         "largest_overlap_over_diameter": overlap,
         "time_fraction_in_contact": contact_fraction,
         // Null for a law without a contact time (no rigid limit to be near),
-        // and when no observer measured the overlaps (no `energy`).
-        "rigid": t_c.filter(|_| overlap.is_some()).map(|_| warnings.is_empty()),
+        // and when nothing says otherwise but no observer measured the
+        // overlaps (no `energy`).
+        "rigid": match (t_c, warnings.is_empty(), overlap) {
+            (None, _, _) | (_, true, None) => None,
+            (_, false, _) => Some(false),
+            (_, true, Some(_)) => Some(true),
+        },
         "warnings": warnings,
     })
 }
@@ -282,7 +287,7 @@ fn budget_warning(p: &Prepared, summary: &Value) -> Option<String> {
     // finer, a run not yet steady.
     let coarse = summary["config"]["resolved"]["steps_per_contact"]
         .as_f64()
-        .filter(|&s| s * COARSEST_STEP < 1.0);
+        .filter(|&s| s * COARSEST_STEP < 1.0 - 1e-9);
     (mean.abs() > BUDGET_CLOSURE.max(5.0 * stderr)).then(|| {
         let cause = match coarse {
             Some(s) => format!(

@@ -219,7 +219,7 @@ impl Sweep {
                 let entry = toml::Table::from_iter([(key.clone(), wanted.clone())]);
                 ensure!(
                     all.iter().any(|i| matches(&entry, &axes, i)),
-                    "overrides[{k}].when: no state point has {key} = {wanted} (its values: {})",
+                    "overrides[{k}].when: no state point has {key} = {wanted} (its labels: {})",
                     find_axis(&axes, key).map_or(String::new(), |(_, a)| a.labels.join(", "))
                 );
             }
@@ -265,6 +265,7 @@ impl Sweep {
 
     /// Run every point not already finished in `opts.out`, then write `results.csv`.
     pub fn run(&self, opts: &Options) -> Result<Outcome> {
+        ensure!(opts.threads != Some(0), "--threads must be at least 1");
         let points_dir = opts.out.join("points");
         write_atomic(&opts.out.join("sweep.toml"), self.source.as_bytes())?;
         let mut pending: Vec<&Point> = self
@@ -275,7 +276,6 @@ impl Sweep {
         let skipped = self.points.len() - pending.len();
         // Longest first, so the last points to finish are short ones.
         pending.sort_by_key(|p| std::cmp::Reverse(p.cost));
-        ensure!(opts.threads != Some(0), "--threads must be at least 1");
         let threads = opts
             .threads
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -575,7 +575,7 @@ fn matches(when: &toml::Table, axes: &[Axis], index: &[usize]) -> bool {
         };
         let (value, label) = (&a.values[index[k]], &a.labels[index[k]]);
         let one = |w: &toml::Value| match (w, value) {
-            (toml::Value::String(s), _) => s == label,
+            (toml::Value::String(s), _) => s == label || w == value,
             (w, v) => match (as_f64(w), as_f64(v)) {
                 (Some(x), Some(y)) => (x - y).abs() <= 1e-12 * x.abs().max(y.abs()),
                 _ => w == v,
@@ -906,7 +906,7 @@ mod tests {
         let text = TWO_AXES.replace("when = { nu = 0.1,", "when = { nu = 0.15,");
         let e = format!("{:#}", sweep(&text).unwrap_err());
         assert!(
-            e.contains("overrides[0].when: no state point has nu = 0.15 (its values: 0.1, 0.3)"),
+            e.contains("overrides[0].when: no state point has nu = 0.15 (its labels: 0.1, 0.3)"),
             "{e}"
         );
         let text = TWO_AXES.replace("key = \"law\"", "key = \"law.e.x\"\nname = \"law\"");

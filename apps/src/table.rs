@@ -9,10 +9,10 @@ pub fn with_error(mean: f64, stderr: f64) -> String {
         return format!("{mean:.5}");
     }
     let digits = -(stderr.log10().floor()) as i64 + 1;
-    if digits > 6 {
-        // Tiny errors in a power of ten of the larger of the two:
+    let power = mean.abs().max(stderr).log10().floor() as i32;
+    if digits > 6 && power < 0 {
+        // Tiny values with tinier errors in a power of ten:
         // (2.529 ± 0.018)e-6, not 0.000002529 ± 0.000000018.
-        let power = mean.abs().max(stderr).log10().floor() as i32;
         let scale = 10f64.powi(power);
         let digits = (i64::from(power) + digits).clamp(0, 12) as usize;
         let (m, s) = (mean / scale, stderr / scale);
@@ -80,9 +80,10 @@ const ROWS: &[(&str, &str, &str)] = &[
 
 /// The units of the rows, under the table.
 const UNITS_NOTE: &str = "(p_ij* and p* are over rho_p sigma^2 gdot^2, T* over (sigma gdot)^2; \
-     R, the ratios, the closure and g0 have no unit; the other rows are in the scene's units: \
-     <c_i^2> velocity^2, the energy densities energy/volume, the collision rate 1/time, the work \
-     and dissipation rates energy/(time volume))";
+     R, the ratios, the closure and g0 have no unit; <c_i^2> is in the scene's velocity^2, the \
+     energy densities in energy/volume, the energy per particle in energy, the collision rate in \
+     1/time, the work and dissipation rates in energy/(time volume); the rows by name are \
+     described with their observers)";
 
 /// Format the table for a summary (as written to `summary.json`).
 pub fn render(summary: &Value) -> String {
@@ -186,5 +187,7 @@ mod tests {
         assert_eq!(with_error(-3.3138e-13, 1.349e-14), "(-3.31 ± 0.13)e-13");
         assert_eq!(with_error(0.5189, 0.0007), "0.51890 ± 0.00070");
         assert_eq!(with_error(5416.0, 126.0), "5416 ± 126");
+        // Not for values of 1 and more.
+        assert_eq!(with_error(1.234, 2e-6), "1.2340000 ± 0.0000020");
     }
 }

@@ -4,7 +4,7 @@
 
 // One line per crate of yours: a crate nothing references is not linked,
 // and the names it registers would be unknown to scene files.
-use shearcell_spring_dashpot as _;
+use coordination as _;
 
 fn main() -> std::process::ExitCode {
     shearcell_app::cli::main()

@@ -1,9 +1,12 @@
-//! The command line of your own runs a scene with the law of your crate.
+//! The command line of your own runs a scene with the observer of its crate,
+//! whose name the `shearcell` binary does not know (`tests/tests/registry.rs`
+//! checks that it registers no name beyond its lists): the name comes from
+//! the `use coordination as _;` of `my-shearcell` alone.
 
 use std::process::Command;
 
 #[test]
-fn my_shearcell_runs_a_scene_with_the_linked_law() {
+fn my_shearcell_runs_a_scene_with_the_linked_observer() {
     let dir = std::env::temp_dir().join(format!("shearcell-own-command-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -24,6 +27,12 @@ type = "random"
 [run]
 warmup_strain = 0.5
 production_strain = 1.0
+[[observers]]
+type = "stress"
+[[observers]]
+type = "energy"
+[[observers]]
+type = "coordination"
 "#,
     )
     .unwrap();
@@ -42,5 +51,11 @@ production_strain = 1.0
     let summary: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(summary["config"]["law"]["type"], "spring_dashpot");
     assert_eq!(summary["complete"], true);
+    // z = 2 C / N: twice the energy observer's contacts per particle, taken
+    // from the same samples.
+    let q = &summary["quantities"];
+    let z = q["coordination_number"]["mean"].as_f64().unwrap();
+    let c = q["contacts_per_particle"]["mean"].as_f64().unwrap();
+    assert!(z > 0.0 && (z - 2.0 * c).abs() <= 1e-12 * z, "{z} {c}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
