@@ -42,8 +42,11 @@
 //! `<tensor>_<ij>_mean` and `_stderr` for every
 //! component of its tensors (`stress_kinetic_yy_mean`, ...), the other numbers
 //! at the top of summary.json (`wall_seconds`, `largest_overlap_over_diameter`,
-//! ...), and the point's scene flattened to `config.<dotted key>` columns
-//! (`config.law.e`, `config.system.shear_rate`, `config.resolved.dt`, ...).
+//! ...), the point's scene flattened to `config.<dotted key>` columns
+//! (`config.law.e`, `config.system.shear_rate`, `config.resolved.dt`, ...),
+//! and so the kinetic theory beside it (`theory.p_yy_reduced`, ...) and the
+//! rigid limit (`rigid_limit.shear_rate_times_contact_time`, ...,
+//! `rigid_limit.rigid`).
 
 use crate::output::write_atomic;
 use crate::runner;
@@ -343,7 +346,11 @@ impl Sweep {
             .iter()
             .map(|(_, s)| {
                 let mut f = BTreeMap::new();
-                flatten("config", &s["config"], &mut f);
+                for part in ["config", "theory", "rigid_limit"] {
+                    if s[part].is_object() {
+                        flatten(part, &s[part], &mut f);
+                    }
+                }
                 f
             })
             .collect();

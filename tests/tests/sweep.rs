@@ -83,6 +83,19 @@ fn sweep_writes_results_resumes_and_reports() {
         }
         let nu = s["config"]["system"]["solids_fraction"].as_f64();
         assert_eq!(table.number(row, "config.system.solids_fraction"), nu);
+        // The theory and the rigid limit beside the results.
+        for column in [
+            "theory.p_yy_reduced",
+            "rigid_limit.shear_rate_times_contact_time",
+        ] {
+            let key: Vec<&str> = column.split('.').collect();
+            assert_eq!(
+                table.number(row, column),
+                s[key[0]][key[1]].as_f64(),
+                "{column}"
+            );
+        }
+        assert!(table.number(row, "theory.p_yy_reduced").is_some());
         assert_eq!(table.number(row, "nu"), nu);
         assert_eq!(
             table.number(row, "stress_kinetic_yy_mean"),
