@@ -371,13 +371,18 @@ fn run(
         );
     }
     if let Some(abort) = done.aborted {
-        if let Some(state) = &done.last_good {
-            runner::write_json(&dir.join(runner::LAST_GOOD_FILE), state)?;
-        }
+        let good = match &done.last_good {
+            Some(state) => {
+                let path = dir.join(runner::LAST_GOOD_FILE);
+                runner::write_json(&path, state)?;
+                format!("; the last good state is in {}", path.display())
+            }
+            // Stopped before the first scan that keeps one.
+            None => "; it stopped before a last good state was kept".to_string(),
+        };
         anyhow::bail!(
-            "{abort}\nThe averages gathered so far are in {} (marked incomplete); the last good state is in {}",
+            "{abort}\nThe averages gathered so far are in {} (marked incomplete){good}",
             dir.join("summary.json").display(),
-            dir.join(runner::LAST_GOOD_FILE).display()
         );
     }
     runner::remove_finished_checkpoint(&dir)?;

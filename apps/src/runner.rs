@@ -57,14 +57,7 @@ pub fn execute_in(
     dir: Option<&Path>,
     progress: &mut dyn ProgressSink,
 ) -> Result<RunOutput> {
-    let prepared = prepare_in(scene, dir)?;
-    let hooks = Hooks {
-        progress: &mut |p| progress.update(p),
-        checkpoint_every: None,
-        on_checkpoint: &mut |_| {},
-        interrupt: None,
-    };
-    let out = execute_prepared(prepared, Resume::default(), hooks);
+    let out = run_in(scene, dir, progress)?;
     if let Some(a) = out.aborted {
         return Err(a.into());
     }
@@ -72,6 +65,24 @@ pub fn execute_in(
         bail!(why);
     }
     Ok(out)
+}
+
+/// [`execute_in`], but a run stopped by a guard or an observer's failure is
+/// its output as it stands (`aborted`, `last_good`, `observer_failure`), not
+/// an error: only a scene that cannot be prepared is.
+pub fn run_in(
+    scene: Scene,
+    dir: Option<&Path>,
+    progress: &mut dyn ProgressSink,
+) -> Result<RunOutput> {
+    let prepared = prepare_in(scene, dir)?;
+    let hooks = Hooks {
+        progress: &mut |p| progress.update(p),
+        checkpoint_every: None,
+        on_checkpoint: &mut |_| {},
+        interrupt: None,
+    };
+    Ok(execute_prepared(prepared, Resume::default(), hooks))
 }
 
 /// What a run leaves for its output folder.

@@ -680,25 +680,52 @@ fn same(a: &Value, b: &Value) -> bool {
     }
 }
 
+/// Run one point into `points/<id>/`: its summary (marked incomplete when a
+/// guard stopped it, with the last good state beside it, as `shearcell run`
+/// leaves them; the point is then run again next time).
 fn run_point(p: &Point, points_dir: &Path, bar: &ProgressBar, axes: &[Axis]) -> Result<()> {
     let scene = Scene::from_toml(&p.scene_toml)?;
     let mut reported = 0;
-    let (mut summary, _series) =
-        runner::execute(scene, &mut |pr: shearcell_core::run::Progress| {
-            bar.inc(pr.done.saturating_sub(reported));
-            reported = pr.done;
-        })
-        .with_context(|| format!("running state point {}", p.id))?;
+    let out = runner::run_in(scene, None, &mut |pr: shearcell_core::run::Progress| {
+        bar.inc(pr.done.saturating_sub(reported));
+        reported = pr.done;
+    })
+    .with_context(|| format!("running state point {}", p.id))?;
+    let mut summary = out.summary;
     let labels: serde_json::Map<String, Value> = axes
         .iter()
         .zip(&p.index)
         .map(|(a, &i)| (a.name.clone(), json!(a.labels[i])))
         .collect();
     summary["sweep_point"] = json!({ "id": p.id, "axes": labels });
+    let dir = points_dir.join(&p.id);
     write_atomic(
-        &points_dir.join(&p.id).join("summary.json"),
+        &dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )
+    )?;
+    let good = dir.join(runner::LAST_GOOD_FILE);
+    match &out.last_good {
+        Some(state) => runner::write_json(&good, state)?,
+        // None kept yet, or a run that finished: none of an earlier one.
+        None => {
+            let _ = std::fs::remove_file(&good);
+        }
+    }
+    if let Some(a) = out.aborted {
+        return Err(anyhow::Error::from(a).context(format!(
+            "running state point {}: its summary so far, marked incomplete, is in {}{}",
+            p.id,
+            dir.display(),
+            match out.last_good {
+                Some(_) => ", with its last good state",
+                None => " (it stopped before a last good state was kept)",
+            }
+        )));
+    }
+    if let Some(why) = out.observer_failure {
+        bail!("state point {}: {why}", p.id);
+    }
+    Ok(())
 }
 
 fn progress_bar(quiet: bool, total_steps: u64) -> ProgressBar {

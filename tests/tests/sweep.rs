@@ -189,3 +189,58 @@ fn sweep_writes_results_resumes_and_reports() {
         "{md}"
     );
 }
+
+#[test]
+fn a_point_stopped_by_a_guard_leaves_its_summary_and_last_good_state() {
+    let tmp =
+        TempDir(std::env::temp_dir().join(format!("shearcell-sweep-fail-{}", std::process::id())));
+    std::fs::create_dir_all(&tmp.0).unwrap();
+    // An overlap limit no contact stays under: the point stops at its first.
+    let tiny = std::fs::read_to_string(sweep_file()).unwrap();
+    // One point, without the override (it names a shear rate left out).
+    let text = tiny[..tiny.find("[[overrides]]").unwrap()]
+        .replace(
+            "run.warmup_strain = 2.0",
+            "run.warmup_strain = 2.0\nrun.max_overlap = 1e-9",
+        )
+        .replace("values = [1.0, 2.0]", "values = [1.0]")
+        .replace("values = [0.2, 0.3]", "values = [0.3]")
+        .replace(
+            "base = \"../../scenes/default.toml\"",
+            &format!(
+                "base = {:?}",
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/default.toml")
+            ),
+        );
+    let file = tmp.0.join("fail.toml");
+    std::fs::write(&file, text).unwrap();
+    let study = Sweep::load(&file).expect("valid sweep file");
+    let out = tmp.0.join("out");
+    let opts = Options {
+        out: out.clone(),
+        threads: Some(1),
+        quiet: true,
+    };
+    let outcome = study.run(&opts).expect("the sweep runs");
+    assert_eq!(outcome.failed.len(), 1);
+    let why = format!("{:#}", outcome.failed[0].1);
+    assert!(
+        why.contains("overlap") && why.contains("marked incomplete"),
+        "{why}"
+    );
+    let id = &study.points[0].id;
+    let s = summary(&out, id);
+    assert_eq!(s["complete"], Value::Bool(false));
+    assert!(s["stopped"].as_str().unwrap().contains("overlap"), "{s}");
+    // Its last good state beside it, when one was kept before the stop.
+    let good = out.join("points").join(id).join("last_good_state.json");
+    assert_eq!(
+        good.exists(),
+        why.contains("with its last good state"),
+        "{why}"
+    );
+    // Not finished: the next invocation does not skip it (and it fails
+    // again, the same way).
+    let again = study.run(&opts).expect("the sweep runs");
+    assert_eq!((again.skipped, again.failed.len()), (0, 1));
+}
