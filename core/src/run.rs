@@ -296,6 +296,9 @@ pub fn run_from(p: &mut Prepared, mut at: Resume, hooks: Hooks<'_>) -> RunOutcom
     };
     let mut aborted = None;
     p.observers.iter_mut().for_each(|o| o.start());
+    // The state it starts from is good: a run stopped before its first scan
+    // has that to restart from.
+    p.sim.remember_good();
     while at.steps_done < total {
         if hooks.interrupt.is_some_and(|i| i.load(Ordering::Relaxed)) {
             aborted = Some(Abort::Interrupted {

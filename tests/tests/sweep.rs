@@ -232,11 +232,11 @@ fn a_point_stopped_by_a_guard_leaves_its_summary_and_last_good_state() {
     let s = summary(&out, id);
     assert_eq!(s["complete"], Value::Bool(false));
     assert!(s["stopped"].as_str().unwrap().contains("overlap"), "{s}");
-    // Its last good state beside it, when one was kept before the stop.
+    // Its last good state beside it (here the state it started from: it
+    // stopped before its first scan).
     let good = out.join("points").join(id).join("last_good_state.json");
-    assert_eq!(
-        good.exists(),
-        why.contains("with its last good state"),
+    assert!(
+        good.exists() && why.contains("with its last good state"),
         "{why}"
     );
     // Not finished: the next invocation does not skip it (and it fails
