@@ -377,8 +377,7 @@ fn run(
                 runner::write_json(&path, state)?;
                 format!("; the last good state is in {}", path.display())
             }
-            // Stopped before the first scan that keeps one.
-            None => "; it stopped before a last good state was kept".to_string(),
+            None => String::new(),
         };
         anyhow::bail!(
             "{abort}\nThe averages gathered so far are in {} (marked incomplete){good}",

@@ -716,9 +716,10 @@ fn run_point(p: &Point, points_dir: &Path, bar: &ProgressBar, axes: &[Axis]) -> 
             "running state point {}: its summary so far, marked incomplete, is in {}{}",
             p.id,
             dir.display(),
-            match out.last_good {
-                Some(_) => ", with its last good state",
-                None => " (it stopped before a last good state was kept)",
+            if out.last_good.is_some() {
+                ", with its last good state"
+            } else {
+                ""
             }
         )));
     }
