@@ -12,6 +12,7 @@ use shearcell_spring_dashpot as _;
 
 /// Contact laws built in, as written after `[law] type =`.
 pub const LAWS: &[&str] = &[
+    "latching_friction",
     "latching_spring",
     "power_law",
     "spring_dashpot",

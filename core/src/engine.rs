@@ -189,11 +189,12 @@ impl<L: ContactLaw> Engine<L> {
     /// neighbour list and of the inner list of pairs near contact.
     pub fn new(
         law: L,
-        world: World,
+        mut world: World,
         dt: f64,
         skins: (f64, f64),
         thermostat: Option<Thermostat>,
     ) -> Result<Self, CellTooSmall> {
+        world.particles.keep_spins(L::SPINS);
         let max_sum_radii = 2.0 * world.particles.radius.iter().copied().fold(0.0, f64::max);
         let list = VerletList::new(law.range(max_sum_radii), skins.0, skins.1);
         let world_len = world.particles.len();
@@ -578,6 +579,7 @@ impl<L: ContactLaw> Simulation for Engine<L> {
             ));
         }
         self.world = s.world;
+        self.world.particles.keep_spins(L::SPINS);
         self.list = s.list;
         self.list.index_owners();
         self.history = s.history;

@@ -94,6 +94,9 @@ pub fn chunk_len(n: usize) -> usize {
 pub struct ChunkOut {
     totals: PairTotals,
     spill: Spill,
+    /// The torques on other chunks' particles (to subtract, like `spill`;
+    /// empty without spins).
+    torque_spill: Spill,
     /// The particles `spill` falls on.
     targets: Range<usize>,
 }
@@ -141,29 +144,76 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     dt: f64,
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> PairTotals {
-    let (position, velocity, columns) = Columns::split(particles);
+    let (moving, columns) = Columns::split(particles);
     let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
+    let [position, velocity, spin] = moving;
+    let records = scratch.records(pass.chunk_count());
+    if L::SPINS {
+        pair_round(&pass, cell, [position, velocity, spin], records, team);
+    } else {
+        pair_round(&pass, cell, [position, velocity], records, team);
+    }
+    totals(&scratch.chunks)
+}
+
+/// One round of the pair loop over the lent columns: positions, velocities
+/// and (for a law that spins) spins.
+fn pair_round<L: ContactLaw, const TALLY: bool, const K: usize>(
+    pass: &ForcePass<'_, L, TALLY>,
+    cell: &LeesEdwardsCell,
+    columns: [&mut [DVec3]; K],
+    records: &mut [ChunkOut],
+    team: &mut Team,
+) {
     team.run_cycles(
-        ([position, velocity], pass.chunk_len()),
-        scratch.records(pass.chunk_count()),
+        (columns, pass.chunk_len()),
+        records,
         1,
         Cycle {
             own: None,
-            read: &|rank, _, [r, v], mine| {
-                pass.rows(rank, cell, (r, v), mine);
+            read: &|rank, _, lent, mine| {
+                pass.rows(rank, cell, Motion::lent::<L>(&lent), mine);
                 Next::Go
             },
             tail: &|rank, _, all| pass.add_spills(rank, all),
         },
     );
-    totals(&scratch.chunks)
 }
 
-/// The particle columns a [`ForcePass`] writes or reads besides positions
-/// and velocities.
+/// Where the particles are and how they move, as the pair loop reads it.
+#[derive(Clone, Copy)]
+pub struct Motion<'a> {
+    /// Positions.
+    pub position: &'a [DVec3],
+    /// Velocities.
+    pub velocity: &'a [DVec3],
+    /// Spins (empty for a law that does not spin).
+    pub spin: &'a [DVec3],
+}
+
+impl<'a> Motion<'a> {
+    /// From lent columns: positions and velocities first, spins last (read
+    /// only for a law that spins).
+    pub fn lent<L: ContactLaw>(columns: &[&'a [DVec3]]) -> Self {
+        Self {
+            position: columns[0],
+            velocity: columns[1],
+            spin: if L::SPINS {
+                columns[columns.len() - 1]
+            } else {
+                &[]
+            },
+        }
+    }
+}
+
+/// The particle columns a [`ForcePass`] writes or reads besides positions,
+/// velocities and spins.
 pub struct Columns<'a> {
     /// Forces, written.
     pub force: &'a mut [DVec3],
+    /// Torques, written (empty without spins).
+    pub torque: &'a mut [DVec3],
     /// Masses.
     pub mass: &'a [f64],
     /// Radii.
@@ -171,29 +221,35 @@ pub struct Columns<'a> {
 }
 
 impl<'a> Columns<'a> {
-    /// The particles' positions, velocities, and the rest for a pass.
-    pub fn split(p: &'a mut Particles) -> (&'a mut [DVec3], &'a mut [DVec3], Self) {
+    /// The particles' positions, velocities and spins (empty without), and
+    /// the rest for a pass.
+    pub fn split(p: &'a mut Particles) -> ([&'a mut [DVec3]; 3], Self) {
         let Particles {
             position,
             velocity,
             force,
             mass,
             radius,
+            spin,
+            torque,
             ..
         } = p;
         let rest = Columns {
             force,
+            torque,
             mass,
             radius,
         };
-        (position, velocity, rest)
+        ([position, velocity, spin], rest)
     }
 }
 
-/// A member's own rows of the forces and its rows' pair history.
+/// A member's own rows of the forces (and torques) and its rows' pair history.
 pub struct Own<'a, H> {
     /// Forces on the member's particles.
     pub force: &'a mut [DVec3],
+    /// Torques on the member's particles (empty without spins).
+    pub torque: &'a mut [DVec3],
     history: &'a mut [H],
 }
 
@@ -235,17 +291,20 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         let blocks: Vec<_> = (0..team.members())
             .map(|rank| team.chunks_of(rank, n, len))
             .collect();
-        let (mut force, mut history) = (columns.force, history);
+        let (mut force, mut torque, mut history) = (columns.force, columns.torque, history);
         let own = blocks
             .iter()
             .map(|b| {
                 let rows = rows_of(b.clone(), n, len);
                 let pairs = (list.start[rows.end] - list.start[rows.start]) as usize;
                 let (f, f_rest) = std::mem::take(&mut force).split_at_mut(rows.len());
+                let spun = if torque.is_empty() { 0 } else { rows.len() };
+                let (t, t_rest) = std::mem::take(&mut torque).split_at_mut(spun);
                 let (h, h_rest) = std::mem::take(&mut history).split_at_mut(pairs);
-                (force, history) = (f_rest, h_rest);
+                (force, torque, history) = (f_rest, t_rest, h_rest);
                 Mutex::new(Own {
                     force: f,
+                    torque: t,
                     history: h,
                 })
             })
@@ -291,28 +350,31 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         lock(&self.own[rank])
     }
 
-    /// The pair loop over member `rank`'s rows in `cell`, at these positions
-    /// and velocities, into the records of its chunks (`mine`).
-    pub fn rows(
-        &self,
-        rank: usize,
-        cell: &LeesEdwardsCell,
-        at: (&[DVec3], &[DVec3]),
-        mine: &mut [ChunkOut],
-    ) {
+    /// The pair loop over member `rank`'s rows in `cell`, at this motion,
+    /// into the records of its chunks (`mine`).
+    pub fn rows(&self, rank: usize, cell: &LeesEdwardsCell, at: Motion, mine: &mut [ChunkOut]) {
         let start = &self.inputs.list.start;
         let first_row = self.rows_of(rank).start;
         let first_pair = start[first_row];
         let mut own = self.own(rank);
-        let Own { force, history } = &mut *own;
+        let Own {
+            force,
+            torque,
+            history,
+        } = &mut *own;
         debug_assert_eq!(mine.len(), self.blocks[rank].len(), "a record per chunk");
         for (c, out) in self.chunks(rank).zip(mine) {
             let rows = rows_of(c..c + 1, self.n, self.len);
             let pairs = start[rows.start] - first_pair..start[rows.end] - first_pair;
-            let f = &mut force[rows.start - first_row..rows.end - first_row];
+            let local = rows.start - first_row..rows.end - first_row;
+            let f = &mut force[local.clone()];
+            let t = if L::SPINS {
+                &mut torque[local]
+            } else {
+                &mut []
+            };
             let h = &mut history[pairs.start as usize..pairs.end as usize];
-            out.totals =
-                chunk::<L, TALLY>(&self.inputs, cell, at, rows.start, f, h, &mut out.spill);
+            out.totals = chunk::<L, TALLY>(&self.inputs, cell, at, rows.start, (f, t), h, out);
             out.targets = targets(&out.spill);
         }
     }
@@ -331,10 +393,18 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         let mut mine = self.own(rank);
         let spills = all
             .iter()
-            .filter(|d| d.targets.start < particles.end && particles.start < d.targets.end)
-            .map(|d| &d.spill);
+            .filter(|d| d.targets.start < particles.end && particles.start < d.targets.end);
         let first = particles.start;
-        add_spills(spills, particles.clone(), |j, f| mine.force[j - first] -= f);
+        let spills: Vec<_> = spills.collect();
+        add_spills(
+            spills.iter().map(|d| &d.spill),
+            particles.clone(),
+            |j, f| mine.force[j - first] -= f,
+        );
+        if L::SPINS {
+            let torques = spills.iter().map(|d| &d.torque_spill);
+            add_spills(torques, particles, |j, t| mine.torque[j - first] -= t);
+        }
     }
 }
 
@@ -382,21 +452,27 @@ fn add_spills<'a>(
     }
 }
 
-/// One chunk of rows, starting at particle `base`; `force` and `history` are
-/// the chunk's own slices. The chunk's pairs are visited in one flat loop.
+/// One chunk of rows, starting at particle `base`; `force`, `torque` (empty
+/// without spins) and `history` are the chunk's own slices; the reactions on
+/// other chunks' particles go to `out`'s spill lists. The chunk's pairs are
+/// visited in one flat loop.
 fn chunk<L: ContactLaw, const TALLY: bool>(
     inp: &Inputs<'_, L>,
     cell: &LeesEdwardsCell,
-    (position, velocity): (&[DVec3], &[DVec3]),
+    at: Motion,
     base: usize,
-    force: &mut [DVec3],
+    (force, torque): (&mut [DVec3], &mut [DVec3]),
     history: &mut [L::History],
-    spill: &mut Vec<(u32, DVec3)>,
+    out: &mut ChunkOut,
 ) -> PairTotals {
+    let (position, velocity, spin) = (at.position, at.velocity, at.spin);
     let (mass, radius) = (inp.mass, inp.radius);
     let (law, list) = (inp.law, inp.list);
     force.fill(DVec3::ZERO);
+    torque.fill(DVec3::ZERO);
+    let (spill, torque_spill) = (&mut out.spill, &mut out.torque_spill);
     spill.clear();
+    torque_spill.clear();
     let end = base + force.len();
     let pairs = list.start[base] as usize..list.start[end] as usize;
     let mut totals = PairTotals::default();
@@ -414,28 +490,52 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
             continue;
         }
         let r = r2.sqrt();
-        let approach_speed = if L::NEEDS_VELOCITY {
+        let overlap = sum_radii - r;
+        let (mut approach_speed, mut normal, mut sliding_velocity) =
+            (0.0, DVec3::ZERO, DVec3::ZERO);
+        // Lever arms from the centres to the contact point.
+        let (arm_i, arm_j) = (radius[i] - 0.5 * overlap, radius[j] - 0.5 * overlap);
+        if L::NEEDS_VELOCITY || L::SPINS {
             let mut dv = velocity[i] - velocity[j];
             dv.x -= image_row * jump;
-            -dv.dot(d) / r
-        } else {
-            0.0
-        };
+            approach_speed = -dv.dot(d) / r;
+            if L::SPINS {
+                normal = d / r;
+                let contact = dv - (spin[i] * arm_i + spin[j] * arm_j).cross(normal);
+                sliding_velocity = contact - normal * contact.dot(normal);
+            }
+        }
         let (mi, mj) = (mass[i], mass[j]);
         let pair = PairState {
             distance: r,
-            overlap: sum_radii - r,
+            overlap,
             approach_speed,
             reduced_mass: mi * mj / (mi + mj),
             dt: inp.dt,
+            normal,
+            sliding_velocity,
         };
         let out = law.interact(&pair, h);
         totals.dissipated += out.dissipated;
         totals.new_contacts += out.new_contact as u64;
-        if out.force != 0.0 {
-            let f = d * (out.force / r);
+        let sliding = L::SPINS && out.tangential != DVec3::ZERO;
+        if out.force != 0.0 || sliding {
+            let mut f = d * (out.force / r);
+            let inside = (base..end).contains(&j);
+            if sliding {
+                f += out.tangential;
+                // The torque of the tangential force about each centre:
+                // (-arm_i n) x F_t on i, (arm_j n) x (-F_t) on j.
+                let turn = out.tangential.cross(normal);
+                torque[i - base] += turn * arm_i;
+                if inside {
+                    torque[j - base] += turn * arm_j;
+                } else {
+                    torque_spill.push((j as u32, -(turn * arm_j)));
+                }
+            }
             force[i - base] += f;
-            if (base..end).contains(&j) {
+            if inside {
                 force[j - base] -= f;
             } else {
                 spill.push((j as u32, f));
@@ -448,7 +548,7 @@ fn chunk<L: ContactLaw, const TALLY: bool>(
         if TALLY {
             totals.stored_energy += out.energy;
         }
-        if pair.overlap > totals.max_overlap.0 {
+        if overlap > totals.max_overlap.0 {
             totals.max_overlap = (pair.overlap, i as u32, j as u32);
         }
     }

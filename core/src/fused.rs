@@ -19,7 +19,7 @@
 //! threads.
 
 use crate::cell::LeesEdwardsCell;
-use crate::forces::{ChunkOut, Columns, ForcePass, PairScratch, PairTotals, totals};
+use crate::forces::{ChunkOut, Columns, ForcePass, Motion, PairScratch, PairTotals, totals};
 use crate::integrate::{self, Moved};
 use crate::law::ContactLaw;
 use crate::neighbour::VerletList;
@@ -101,9 +101,36 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
     plan: &Plan<'_>,
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> Stepped {
-    let (position, velocity, columns) = Columns::split(particles);
-    let (mass, dt) = (columns.mass, plan.dt);
+    let ([position, velocity, spin], columns) = Columns::split(particles);
+    let (mass, radius, dt) = (columns.mass, columns.radius, plan.dt);
     let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
+    let moving = Moving { mass, radius };
+    if L::SPINS {
+        let lent = [position, velocity, displacement, spin];
+        rounds(&pass, moving, lent, plan, (scratch, team))
+    } else {
+        let lent = [position, velocity, displacement];
+        rounds(&pass, moving, lent, plan, (scratch, team))
+    }
+}
+
+/// The masses and radii of the particles a kick moves.
+#[derive(Clone, Copy)]
+struct Moving<'a> {
+    mass: &'a [f64],
+    radius: &'a [f64],
+}
+
+/// The steps of [`kick_drift_forces`] over the lent columns: positions,
+/// velocities, the list's displacements and (for a law that spins) spins.
+fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
+    pass: &ForcePass<'_, L, TALLY>,
+    Moving { mass, radius }: Moving<'_>,
+    lent: [&mut [DVec3]; K],
+    plan: &Plan<'_>,
+    (scratch, team): (&mut PairScratch, &mut Team),
+) -> Stepped {
+    let dt = plan.dt;
     let members = team.members();
     let start = Clock {
         cell: plan.start.0.clone(),
@@ -131,7 +158,10 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
             s.phases.2 = Some(now);
         }
     };
-    let own = |rank: usize, c: usize, [r, v, d]: [&mut [DVec3]; 3]| {
+    let own = |rank: usize, c: usize, columns: [&mut [DVec3]; K]| {
+        let mut columns = columns.into_iter();
+        let mut next = || columns.next().unwrap_or_default();
+        let (r, v, d, w) = (next(), next(), next(), next());
         let clock = {
             let mut clock = lock(&clocks[rank]);
             clock.cell.advance(dt);
@@ -140,16 +170,20 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
         };
         let kick = if c == 0 { plan.first_kick } else { dt };
         let first = pass.rows_of(rank).start;
-        let f = &pass.own(rank).force;
+        let own = pass.own(rank);
         let m = &mass[first..first + r.len()];
         let fresh = plan.fresh && c == 0;
         *lock(&moved[rank]) =
-            integrate::kick_drift_rows(r, v, (d, fresh), f, m, &clock.cell, kick, dt);
+            integrate::kick_drift_rows(r, v, (d, fresh), own.force, m, &clock.cell, kick, dt);
+        if L::SPINS {
+            let radius = &radius[first..first + r.len()];
+            integrate::kick_spin_rows(w, own.torque, m, radius, kick);
+        }
         if rank == 0 {
             lap(|s| &mut s.phases.0);
         }
     };
-    let read = |rank: usize, _, [r, v, _]: [&[DVec3]; 3], mine: &mut [ChunkOut]| {
+    let read = |rank: usize, _, lent: [&[DVec3]; K], mine: &mut [ChunkOut]| {
         let clock = lock(&clocks[rank]).clone();
         let most = all_moved();
         if rank == 0 {
@@ -166,7 +200,7 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
             }
             return Next::Stop;
         }
-        pass.rows(rank, &clock.cell, (r, v), mine);
+        pass.rows(rank, &clock.cell, Motion::lent::<L>(&lent), mine);
         let overlap = mine.iter().map(|d| d.max_overlap()).fold(0.0, f64::max);
         if (plan.stop_after)(most, overlap) {
             Next::Finish
@@ -188,7 +222,7 @@ pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
         }
     };
     team.run_cycles(
-        ([position, velocity, displacement], pass.chunk_len()),
+        (lent, pass.chunk_len()),
         scratch.records(pass.chunk_count()),
         plan.steps,
         Cycle {

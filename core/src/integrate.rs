@@ -10,7 +10,7 @@
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::chunk_len;
-use crate::particles::Particles;
+use crate::particles::{Particles, moment_of_inertia};
 use crate::prefetch;
 use crate::team::Team;
 use glam::DVec3;
@@ -45,7 +45,8 @@ fn larger(a: f64, b: f64) -> f64 {
     if b > a { b } else { a }
 }
 
-/// Half kick: `v_i += f_i h / m_i` for every particle.
+/// Half kick: `v_i += f_i h / m_i` for every particle, and `w_i += t_i h /
+/// I_i` for every spin (when the particles have spins).
 pub fn kick(p: &mut Particles, h: f64, team: &mut Team) {
     let rows = |(v, (f, m)): (&mut [DVec3], (&[DVec3], &[f64]))| kick_rows(v, f, m, h);
     let chunk = chunk_len(p.len());
@@ -55,6 +56,15 @@ pub fn kick(p: &mut Particles, h: f64, team: &mut Team) {
         .zip(p.force.chunks(chunk).zip(p.mass.chunks(chunk)))
         .collect();
     team.map(items, rows);
+    kick_spin_rows(&mut p.spin, &p.torque, &p.mass, &p.radius, h);
+}
+
+/// Kick these spins by `h`: `w_i += t_i h / I_i`, `I_i = (2/5) m_i R_i^2`
+/// (nothing for no spins).
+pub fn kick_spin_rows(w: &mut [DVec3], t: &[DVec3], m: &[f64], radius: &[f64], h: f64) {
+    for (w, (t, (m, r))) in w.iter_mut().zip(t.iter().zip(m.iter().zip(radius))) {
+        *w += *t * (h / moment_of_inertia(*m, *r));
+    }
 }
 
 #[inline(always)]

@@ -3,12 +3,20 @@
 //! A law sees one pair at a time through [`PairState`] and returns a
 //! [`PairForce`]. The loop is generic over the law, so each law gets its own
 //! monomorphised, inlined copy of the loop: no virtual call per pair.
+//!
+//! A central law fills only [`PairForce::force`]. A law that sets
+//! [`ContactLaw::SPINS`] also returns a tangential force: the engine then
+//! keeps an angular velocity and a torque per sphere (solid spheres, moment
+//! of inertia `I = (2/5) m R^2`), fills [`PairState::normal`] and
+//! [`PairState::sliding_velocity`], and applies the torque of the tangential
+//! force about each centre. Scenes with a central law hold no spin column.
 
+use glam::DVec3;
 use serde::{Serialize, de::DeserializeOwned};
 use std::fmt::Debug;
 
 /// Geometry (and, when asked for, kinematics) of one pair within range.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct PairState {
     /// Centre-to-centre distance `r`.
     pub distance: f64,
@@ -21,6 +29,17 @@ pub struct PairState {
     pub reduced_mass: f64,
     /// The time step, for laws that integrate a rate (e.g. dashpot dissipation).
     pub dt: f64,
+    /// Unit vector along the line of centres, from `j` to `i`. Filled in only
+    /// when the law sets [`ContactLaw::SPINS`]; zero otherwise.
+    pub normal: DVec3,
+    /// Velocity of `i`'s surface relative to `j`'s at the contact point,
+    /// less its normal part (length per time; the Lees-Edwards image
+    /// velocity and both spins included). The contact point lies on the line
+    /// of centres at `R_i - overlap/2` from `i`'s centre and `R_j - overlap/2`
+    /// from `j`'s, which sum to the distance, so the torques conserve angular
+    /// momentum exactly. Filled in only when the law sets
+    /// [`ContactLaw::SPINS`]; zero otherwise.
+    pub sliding_velocity: DVec3,
 }
 
 /// What a law returns for one pair.
@@ -35,9 +54,14 @@ pub struct PairForce {
     pub dissipated: f64,
     /// True on the first step of a new contact (counts collisions).
     pub new_contact: bool,
+    /// Tangential force on `i` (on `j`: its opposite), perpendicular to
+    /// [`PairState::normal`]. Read only when the law sets
+    /// [`ContactLaw::SPINS`].
+    pub tangential: DVec3,
 }
 
-/// A pairwise central interaction.
+/// A pairwise interaction: central, or with a tangential part when
+/// [`SPINS`](Self::SPINS) is set.
 ///
 /// `History` is the per-pair state the law carries from step to step. It is
 /// stored beside the neighbour list, carried over when the list is rebuilt, and
@@ -49,6 +73,11 @@ pub trait ContactLaw: Clone + Send + Sync + 'static {
 
     /// Whether [`PairState::approach_speed`] must be computed.
     const NEEDS_VELOCITY: bool = false;
+
+    /// Whether the law exerts a tangential force (and so torques): the
+    /// spheres then carry spins, and [`PairState::normal`] and
+    /// [`PairState::sliding_velocity`] are filled in (and the approach speed).
+    const SPINS: bool = false;
 
     /// Short name, as registered for scene files.
     fn name(&self) -> &'static str;

@@ -269,6 +269,9 @@ pub struct ObserverContext {
     pub dt: f64,
     /// The run's default sampling interval, in steps.
     pub sample_every: u64,
+    /// Whether the spheres carry spins (a law with
+    /// [`ContactLaw::SPINS`](crate::law::ContactLaw::SPINS)).
+    pub spins: bool,
     /// The run's output folder, for observers that stream files of their own
     /// (trajectories); `None` when the caller keeps no files.
     pub output_dir: Option<PathBuf>,

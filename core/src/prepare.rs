@@ -132,6 +132,7 @@ pub fn prepare_in(scene: Scene, output_dir: Option<&Path>) -> Result<Prepared, C
         shear_rate: sys.shear_rate,
         dt,
         sample_every: run.sample_every,
+        spins: !sim.world().particles.spin.is_empty(),
         output_dir: output_dir.map(Path::to_path_buf),
     };
     let max_overlap = match run.max_overlap {

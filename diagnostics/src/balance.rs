@@ -1,14 +1,16 @@
 //! The energy balance of a sheared run, step by step.
 //!
-//! Under Lees-Edwards shear the peculiar energy `E = sum (1/2) m c^2 + U`
-//! obeys `dE/dt = -gdot V p_xy - dD/dt` exactly, `D` the energy dissipated by
-//! contacts. This observer samples `p_xy` every step, integrates the shear
-//! work `W = -gdot V int p_xy dt` (trapezoid rule) over production and reports
+//! Under Lees-Edwards shear the peculiar energy `E = sum (1/2) m c^2 + sum
+//! (1/2) I w^2 + U` (spins only for a law that has them) obeys `dE/dt =
+//! -gdot V p_yx - dD/dt` exactly, `D` the energy dissipated by contacts and
+//! `p_yx` the x momentum flux across planes of constant y (`p_xy` for
+//! central forces). This observer samples `p_yx` every step, integrates the
+//! shear work `W = -gdot V int p_yx dt` (trapezoid rule) over production and reports
 //! the relative residual `energy_balance_residual = (W - dD - dE) / W`. It is
 //! not a statistical estimate: it measures how well the integrator keeps the
 //! books (it shrinks with the time step), in runs of any length.
 
-use crate::stress::shear_stress_and_kinetic_energy;
+use crate::stress::energy_books;
 use serde::{Deserialize, Serialize};
 use shearcell_core::observer::{Estimate, Observer, ObserverContext, ObserverSpec, Report, Sample};
 
@@ -35,7 +37,7 @@ struct Books {
     first: Option<(f64, f64)>,
     /// Energy and dissipation at the last sample.
     last: (f64, f64),
-    /// Time and p_xy at the last sample.
+    /// Time and p_yx at the last sample.
     previous: Option<(f64, f64)>,
     /// Shear work so far.
     work: f64,
@@ -58,15 +60,16 @@ impl Observer for EnergyBalance {
     }
 
     fn observe(&mut self, s: &Sample<'_>) {
-        let (p_xy, ke) = shear_stress_and_kinetic_energy(s, self.volume);
-        let now = (ke + s.pairs.stored_energy, s.dissipated);
+        let books = energy_books(s, self.volume);
+        let held = books.kinetic + books.rotational + s.pairs.stored_energy;
+        let now = (held, s.dissipated);
         let b = &mut self.books;
         if let Some((t0, p0)) = b.previous {
-            b.work -= self.shear_rate * self.volume * 0.5 * (p0 + p_xy) * (s.time - t0);
+            b.work -= self.shear_rate * self.volume * 0.5 * (p0 + books.p_yx) * (s.time - t0);
         }
         b.first.get_or_insert(now);
         b.last = now;
-        b.previous = Some((s.time, p_xy));
+        b.previous = Some((s.time, books.p_yx));
     }
 
     fn report(&self, r: &mut Report) {

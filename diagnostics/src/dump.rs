@@ -28,7 +28,10 @@
 //!
 //! **Columns.** `id type x y z vx vy vz radius fx fy fz` (LAMMPS) and
 //! `species:S:1:pos:R:3:velo:R:3:radius:R:1:force:R:3` (extended XYZ; species
-//! `X`, with `Time`, `Step` and `pbc="T T T"` on the comment line). Velocities
+//! `X`, with `Time`, `Step` and `pbc="T T T"` on the comment line); with a
+//! law that spins the spheres, then the angular velocity, `omegax omegay
+//! omegaz` (LAMMPS's names, which OVITO reads as the angular velocity) and
+//! `omega:R:3`. Velocities
 //! are in the laboratory frame (mean flow included); forces are each
 //! particle's total. Numbers are written in the shortest form that reads back
 //! to the same bits.
@@ -294,7 +297,7 @@ impl Observer for Trajectory {
 }
 
 /// The columns after the id (and type): position in the tilted cell,
-/// velocity, radius, force.
+/// velocity, radius, force, and the spin if the spheres have one.
 fn atom_columns(
     out: &mut dyn Write,
     s: &Sample<'_>,
@@ -303,11 +306,25 @@ fn atom_columns(
 ) -> io::Result<()> {
     let p = s.particles;
     let (r, v, f) = (cell.wrap(p.position[i]), p.velocity[i], p.force[i]);
-    writeln!(
+    write!(
         out,
         "{:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
         r.x, r.y, r.z, v.x, v.y, v.z, p.radius[i], f.x, f.y, f.z
-    )
+    )?;
+    if let Some(w) = p.spin.get(i) {
+        write!(out, " {:e} {:e} {:e}", w.x, w.y, w.z)?;
+    }
+    writeln!(out)
+}
+
+/// The header's names of the spin columns (LAMMPS's, or extended XYZ's),
+/// or nothing when the spheres have no spins.
+fn spin_names(s: &Sample<'_>, names: &'static str) -> &'static str {
+    if s.particles.spin.is_empty() {
+        ""
+    } else {
+        names
+    }
 }
 
 /// Numbers separated by spaces, exact zeros as `0` for the eye.
@@ -336,7 +353,11 @@ fn lammps_frame(out: &mut dyn Write, s: &Sample<'_>, cell: &TiltedCell) -> io::R
     for line in cell.lammps_bounds() {
         writeln!(out, "{}", header_numbers(&line))?;
     }
-    writeln!(out, "ITEM: ATOMS id type x y z vx vy vz radius fx fy fz")?;
+    writeln!(
+        out,
+        "ITEM: ATOMS id type x y z vx vy vz radius fx fy fz{}",
+        spin_names(s, " omegax omegay omegaz")
+    )?;
     for i in by_id(s) {
         write!(out, "{} 1 ", s.particles.id[i] + 1)?;
         atom_columns(out, s, cell, i)?;
@@ -362,9 +383,10 @@ fn extxyz_frame(out: &mut dyn Write, s: &Sample<'_>, cell: &TiltedCell) -> io::R
     let lattice: Vec<f64> = cell.lattice().iter().flat_map(|v| v.to_array()).collect();
     writeln!(
         out,
-        "{n}\nLattice=\"{}\" Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:force:R:3 \
+        "{n}\nLattice=\"{}\" Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:force:R:3{} \
          Time={:e} Step={} pbc=\"T T T\"",
         header_numbers(&lattice),
+        spin_names(s, ":omega:R:3"),
         s.time,
         s.step
     )?;
@@ -418,6 +440,7 @@ mod tests {
             shear_rate: 0.7,
             dt: 1e-3,
             sample_every: 10,
+            spins: false,
             output_dir,
         }
     }
@@ -538,6 +561,34 @@ mod tests {
                     assert_eq!(x[6], 0.5);
                     assert_eq!(x[7..10], p.force[k].to_array());
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn spins_are_written_after_the_force_when_the_spheres_have_them() {
+        let (cell, mut p) = scene(1.3);
+        p.spin = (0..p.len())
+            .map(|k| DVec3::new(k as f64, -0.5, 1e-3))
+            .collect();
+        let lammps = frame(&cell, &p, lammps_frame);
+        let lines: Vec<&str> = lammps.lines().collect();
+        assert_eq!(
+            lines[8],
+            "ITEM: ATOMS id type x y z vx vy vz radius fx fy fz omegax omegay omegaz"
+        );
+        let extxyz = frame(&cell, &p, extxyz_frame);
+        assert!(extxyz.contains("radius:R:1:force:R:3:omega:R:3 Time="));
+        for (text, skip) in [(lammps, 9), (extxyz, 2)] {
+            for (k, line) in text.lines().skip(skip).enumerate() {
+                let x = numbers(
+                    &line
+                        .split_whitespace()
+                        .skip(2)
+                        .collect::<Vec<_>>()
+                        .join(" "),
+                );
+                assert_eq!(x[x.len() - 3..], p.spin[k].to_array(), "{line}");
             }
         }
     }

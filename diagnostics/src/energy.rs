@@ -3,11 +3,13 @@
 //! * `kinetic_energy_density = (1/V) sum (1/2) m c^2` and
 //!   `potential_energy_density = (1/V) sum_pairs U` (energy per volume; `U` is
 //!   the energy a pair stores: recoverable spring energy or potential);
-//!   `total_energy_per_particle = (KE + U) / N`.
+//!   `total_energy_per_particle = (KE + KE_rot + U) / N`; with a law that
+//!   spins the spheres, also `rotational_energy_density = (1/V) sum (1/2) I
+//!   w^2`.
 //! * `collision_rate`: collisions each particle undergoes per unit time
 //!   (twice the contacts begun, per particle; the Enskog collision frequency).
 //! * In steady shear without a thermostat the shear work rate per volume,
-//!   `-p_xy gdot`, equals the dissipation rate per volume. Both are reported
+//!   `-p_yx gdot` (see [`EnergyBooks`](crate::stress::EnergyBooks)), equals the dissipation rate per volume. Both are reported
 //!   (`shear_work_rate`, `dissipation_rate`), and their relative difference
 //!   `energy_budget_closure = (work - dissipation) / work`, with an error
 //!   that accounts for the energy the run holds ([`budget_closure`]).
@@ -18,7 +20,7 @@
 
 use crate::blocking::{Blocked, blocked_coarsest, derived, mean};
 use crate::record::Columns;
-use crate::stress::shear_stress_and_kinetic_energy;
+use crate::stress::energy_books;
 use serde::{Deserialize, Serialize};
 use shearcell_core::observer::{Estimate, Observer, ObserverContext, ObserverSpec, Report, Sample};
 
@@ -31,7 +33,11 @@ pub struct EnergySpec {
     pub every: Option<u64>,
 }
 
-/// The per-sample columns, each reported as a mean with its error.
+/// The column of the rotational energy density, recorded only with spins.
+const ROTATIONAL: &str = "rotational_energy_density";
+
+/// The per-sample columns, each reported as a mean with its error (and
+/// [`ROTATIONAL`] after them with spins).
 const RECORDED: [&str; 6] = [
     "kinetic_energy_density",
     "potential_energy_density",
@@ -47,7 +53,7 @@ impl ObserverSpec for EnergySpec {
         Box::new(EnergyObserver {
             every: self.every.unwrap_or(ctx.sample_every),
             ctx: ctx.clone(),
-            columns: Columns::new(RECORDED),
+            columns: Columns::new(RECORDED.into_iter().chain(ctx.spins.then_some(ROTATIONAL))),
             last: None,
             largest_overlap: 0.0,
         })
@@ -82,7 +88,7 @@ impl Observer for EnergyObserver {
     fn observe(&mut self, s: &Sample<'_>) {
         let v = self.ctx.volume;
         let n = self.ctx.particles as f64;
-        let (p_xy, ke) = shear_stress_and_kinetic_energy(s, v);
+        let books = energy_books(s, v);
         self.largest_overlap = self.largest_overlap.max(s.pairs.max_overlap.0);
         let (t0, d0, c0) = self
             .last
@@ -92,14 +98,17 @@ impl Observer for EnergyObserver {
         let dissipation = (s.dissipated - d0) / (span * v);
         // Each contact is a collision for both of its particles.
         let collisions = 2.0 * (s.collisions - c0) as f64 / (span * n);
-        self.columns.push(&[
-            ke / v,
+        let row = [
+            books.kinetic / v,
             s.pairs.stored_energy / v,
-            -p_xy * self.ctx.shear_rate,
+            -books.p_yx * self.ctx.shear_rate,
             dissipation,
             collisions,
             s.pairs.active_pairs as f64 / n,
-        ]);
+            books.rotational / v,
+        ];
+        self.columns
+            .push(&row[..RECORDED.len() + self.ctx.spins as usize]);
     }
 
     fn save(&self) -> Option<serde_json::Value> {
@@ -121,19 +130,13 @@ impl Observer for EnergyObserver {
             return;
         }
         let c = &self.columns;
-        for name in RECORDED {
+        for name in c.names() {
             r.quantities.insert(name.into(), c.estimate(name));
         }
         let per_particle = self.ctx.volume / self.ctx.particles as f64;
         r.quantities.insert(
             "total_energy_per_particle".into(),
-            derived(
-                &[
-                    c.get("kinetic_energy_density"),
-                    c.get("potential_energy_density"),
-                ],
-                |m| (m[0] + m[1]) * per_particle,
-            ),
+            derived(&held_columns(c), |m| m.iter().sum::<f64>() * per_particle),
         );
         if self.ctx.shear_rate > 0.0 {
             let span = self.every as f64 * self.ctx.dt;
@@ -153,7 +156,8 @@ impl Observer for EnergyObserver {
 ///
 /// The difference does not fluctuate like a stationary series: over each
 /// span, the work done minus the energy dissipated is the change of the
-/// energy held, `e = (kinetic + stored) / V`, so `w - d` telescopes, and
+/// energy held, `e = (kinetic + stored + rotational) / V`, so `w - d`
+/// telescopes, and
 /// blocking it as it stands reads the largest error of its levels, about
 /// five times the seed-to-seed spread of the default scene (an audit, four
 /// seeds: closures 0.0013, 0.0009, -0.0003, -0.0019 against +-0.0078 each).
@@ -176,11 +180,9 @@ impl Observer for EnergyObserver {
 /// plateau all the same.
 pub fn budget_closure(c: &Columns, span: f64) -> Estimate {
     let (w, d) = (c.get("shear_work_rate"), c.get("dissipation_rate"));
-    let e: Vec<f64> = c
-        .get("kinetic_energy_density")
-        .iter()
-        .zip(c.get("potential_energy_density"))
-        .map(|(k, u)| k + u)
+    let held = held_columns(c);
+    let e: Vec<f64> = (0..w.len())
+        .map(|t| held.iter().map(|col| col[t]).sum())
         .collect();
     let (work, value) = (mean(w), (mean(w) - mean(d)) / mean(w));
     if e.len() < 3 {
@@ -203,6 +205,19 @@ pub fn budget_closure(c: &Columns, span: f64) -> Estimate {
         stderr: stderr.hypot(ends),
         plateau,
     }
+}
+
+/// The columns of the energy held per volume: kinetic, stored, and
+/// rotational when recorded.
+fn held_columns(c: &Columns) -> Vec<&[f64]> {
+    let mut held = vec![
+        c.get("kinetic_energy_density"),
+        c.get("potential_energy_density"),
+    ];
+    if c.names().any(|n| n == ROTATIONAL) {
+        held.push(c.get(ROTATIONAL));
+    }
+    held
 }
 
 fn variance(x: &[f64]) -> f64 {

@@ -26,6 +26,11 @@ impl Columns {
         }
     }
 
+    /// The columns' names, in order.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.names.iter().map(String::as_str)
+    }
+
     /// The series of a column.
     pub fn get(&self, name: &str) -> &[f64] {
         let k = self

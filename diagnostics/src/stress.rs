@@ -45,13 +45,30 @@ pub struct StressObserver {
     columns: Columns,
 }
 
-/// The shear component `p_xy` of the whole stress tensor of a sample, and its
-/// peculiar kinetic energy `sum (1/2) m c^2`.
-pub fn shear_stress_and_kinetic_energy(s: &Sample<'_>, volume: f64) -> (f64, f64) {
+/// What a sample gives the energy books.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnergyBooks {
+    /// The shear stress that does the shear work, `p_yx` (row y, column x:
+    /// the x momentum carried across planes of constant y, `(1/V) [sum m c_y
+    /// c_x + sum y_ij F_x,ij]`). For central forces it is `p_xy`.
+    pub p_yx: f64,
+    /// Peculiar kinetic energy `sum (1/2) m c^2`.
+    pub kinetic: f64,
+    /// Rotational kinetic energy `sum (1/2) I w^2` (zero without spins).
+    pub rotational: f64,
+}
+
+/// The energy books of a sample in a cell of this volume: the shear work
+/// rate per volume is `-gdot p_yx`, and the energy held is `kinetic +
+/// rotational` plus the pairs' stored energy.
+pub fn energy_books(s: &Sample<'_>, volume: f64) -> EnergyBooks {
     let k = s.kinetic_tensor();
-    // Row x, column y: column y's x element.
-    let p_xy = (k.y_axis.x + s.pairs.virial.y_axis.x) / volume;
-    (p_xy, 0.5 * (k.x_axis.x + k.y_axis.y + k.z_axis.z))
+    // Row y, column x: column x's y element.
+    EnergyBooks {
+        p_yx: (k.x_axis.y + s.pairs.virial.x_axis.y) / volume,
+        kinetic: 0.5 * (k.x_axis.x + k.y_axis.y + k.z_axis.z),
+        rotational: s.particles.rotational_kinetic_energy(),
+    }
 }
 
 fn row_major(m: DMat3) -> [f64; 9] {
@@ -148,6 +165,17 @@ fn stress_quantities(c: &Columns, n: usize, ctx: &ObserverContext) -> Vec<(Strin
         let unit = ctx.material_density * ctx.diameter.powi(2) * gdot * gdot;
         for (name, s) in [("p_xx", xx), ("p_yy", yy), ("p_zz", zz), ("p_xy", xy)] {
             out.push((format!("{name}_reduced"), derived(&[s], |m| m[0] / unit)));
+        }
+        if ctx.spins {
+            // Tangential forces make the tensor asymmetric; in steady shear
+            // the torques balance on average, and so its antisymmetric part
+            // averages to zero.
+            let yx = col("stress_yx");
+            out.push(("p_yx_reduced".to_string(), derived(&[yx], |m| m[0] / unit)));
+            out.push((
+                "antisymmetric_stress_reduced".to_string(),
+                derived(&[xy, yx], |m| 0.5 * (m[0] - m[1]) / unit),
+            ));
         }
         out.push((
             "pressure_reduced".to_string(),

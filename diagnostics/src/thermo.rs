@@ -293,6 +293,7 @@ mod tests {
             shear_rate: 1.0,
             dt: 1e-3,
             sample_every: 10,
+            spins: false,
             output_dir,
         }
     }

@@ -4,6 +4,11 @@
 //! units). Derived: `rms_velocity = <v^2>^(1/2)`, the velocity ratio
 //! `R = sigma gdot / <v^2>^(1/2)`, the granular temperature `T = <v^2>/3` and
 //! `T* = T / (sigma^2 gdot^2)`.
+//!
+//! With a law that spins the spheres, also the mean spin `mean_spin_{x,y,z}
+//! = <(1/N) sum w_i>` and `spin_sq = <(1/N) sum |w_i|^2>` (radians^2 per
+//! time^2), and `mean_spin_z_reduced = <w_z> / gdot`: a sheared assembly
+//! turns, on average, with half the flow's vorticity, `-1/2`.
 
 use crate::blocking::derived;
 use crate::record::Columns;
@@ -35,10 +40,17 @@ impl ObserverSpec for VelocitySpec {
         Box::new(VelocityObserver {
             every: self.every.unwrap_or(ctx.sample_every),
             ctx: ctx.clone(),
-            columns: Columns::new(RECORDED),
+            columns: Columns::new(
+                RECORDED
+                    .into_iter()
+                    .chain(SPIN.into_iter().filter(|_| ctx.spins)),
+            ),
         })
     }
 }
+
+/// The columns recorded after [`RECORDED`] with spins.
+const SPIN: [&str; 4] = ["mean_spin_x", "mean_spin_y", "mean_spin_z", "spin_sq"];
 
 /// Records mean squared peculiar velocity components at each sample.
 pub struct VelocityObserver {
@@ -64,7 +76,14 @@ impl Observer for VelocityObserver {
         let sums = s.peculiar_sums();
         let n = s.particles.len() as f64;
         let (sq, sum) = (sums.squares / n, sums.sum / n);
-        self.columns.push(&[sq.x, sq.y, sq.z, sum.x, sum.y, sum.z]);
+        let mut row = vec![sq.x, sq.y, sq.z, sum.x, sum.y, sum.z];
+        if self.ctx.spins {
+            let spin = &s.particles.spin;
+            let mean = spin.iter().sum::<shearcell_core::DVec3>() / n;
+            let sq = spin.iter().map(|w| w.length_squared()).sum::<f64>() / n;
+            row.extend([mean.x, mean.y, mean.z, sq]);
+        }
+        self.columns.push(&row);
     }
 
     fn save(&self) -> Option<serde_json::Value> {
@@ -85,7 +104,7 @@ impl Observer for VelocityObserver {
             c.get("velocity_sq_y"),
             c.get("velocity_sq_z"),
         );
-        for name in RECORDED {
+        for name in c.names() {
             r.quantities.insert(name.into(), c.estimate(name));
         }
         let all = [x, y, z];
@@ -111,6 +130,12 @@ impl Observer for VelocityObserver {
                     (m[0] + m[1] + m[2]) / (3.0 * (sigma * gdot).powi(2))
                 }),
             );
+            if self.ctx.spins {
+                r.quantities.insert(
+                    "mean_spin_z_reduced".into(),
+                    derived(&[c.get("mean_spin_z")], |m| m[0] / gdot),
+                );
+            }
         }
         c.export(r);
     }

@@ -161,6 +161,7 @@ impl<S: UnloadingSlope> ContactLaw for LatchingSpring<S> {
             energy: 0.5 * k2 * stretch * stretch,
             dissipated,
             new_contact,
+            ..PairForce::default()
         }
     }
 }
@@ -218,6 +219,7 @@ mod tests {
             approach_speed: 0.0,
             reduced_mass: 0.5,
             dt: 1e-3,
+            ..PairState::default()
         }
     }
 

@@ -94,6 +94,7 @@ impl ContactLaw for PowerLaw {
             energy,
             dissipated: 0.0,
             new_contact: false,
+            ..PairForce::default()
         }
     }
 }
@@ -135,6 +136,7 @@ mod tests {
             approach_speed: 0.0,
             reduced_mass: 0.5,
             dt: 1e-3,
+            ..PairState::default()
         }
     }
 

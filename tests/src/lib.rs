@@ -21,14 +21,23 @@ pub fn quantity(summary: &Value, name: &str) -> (f64, f64) {
     (get("mean"), get("stderr"))
 }
 
+/// `scenes/friction.toml`: the default scene with friction and rotations.
+pub const FRICTION_SCENE: &str = include_str!("../../scenes/friction.toml");
+
 /// The default scene with some `key = value` lines replaced, for variants of it.
 pub fn default_scene_with(replacements: &[(&str, &str)]) -> String {
-    let mut text = shearcell_app::runner::DEFAULT_SCENE.to_string();
+    scene_with(shearcell_app::runner::DEFAULT_SCENE, replacements)
+}
+
+/// A scene's text with some `key = value` lines replaced (the first line of
+/// each key).
+pub fn scene_with(scene: &str, replacements: &[(&str, &str)]) -> String {
+    let mut text = scene.to_string();
     for (key, value) in replacements {
         let line = text
             .lines()
             .find(|l| l.split('=').next().is_some_and(|k| k.trim() == *key))
-            .unwrap_or_else(|| panic!("default scene has no key {key}"))
+            .unwrap_or_else(|| panic!("the scene has no key {key}"))
             .to_string();
         text = text.replace(&line, &format!("{key} = {value}"));
     }

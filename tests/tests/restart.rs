@@ -3,11 +3,12 @@
 //! Determinism: 1 and 2 threads give the same bits.
 
 use serde_json::Value;
+use shearcell_app::runner::DEFAULT_SCENE;
 use shearcell_app::runner::{RunOutput, execute_prepared, summarize};
 use shearcell_core::config::Scene;
 use shearcell_core::prepare::{Prepared, prepare, prepare_in};
 use shearcell_core::run::{Checkpoint, Hooks, Resume, run_from};
-use shearcell_tests::default_scene_with;
+use shearcell_tests::{FRICTION_SCENE, default_scene_with, scene_with};
 
 fn scene(text: &str) -> Scene {
     Scene::from_toml(text).unwrap()
@@ -67,9 +68,17 @@ fn resume(q: Prepared, at: Resume) -> RunOutput {
 
 #[test]
 fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
-    let text = default_scene_with(&[("warmup_strain", "2.0"), ("production_strain", "6.0")]);
+    let lengths = [("warmup_strain", "2.0"), ("production_strain", "6.0")];
+    // Smooth spheres, and spheres with friction (spins and tangential springs
+    // in the checkpoint).
+    for base in [DEFAULT_SCENE, FRICTION_SCENE] {
+        resumes_bit_identically(&scene_with(base, &lengths));
+    }
+}
+
+fn resumes_bit_identically(text: &str) {
     // Uninterrupted, taking a checkpoint mid-production on the way.
-    let mut p = prepare(scene(&text)).unwrap();
+    let mut p = prepare(scene(text)).unwrap();
     let (whole_run, saved, every) = run_checkpointed(&mut p);
     let (whole, series_whole) = (whole_run.summary, whole_run.timeseries);
     // The checkpoint goes through its JSON text, as on disk.
@@ -166,12 +175,22 @@ every = 5000
 
 #[test]
 fn one_and_two_threads_give_the_same_bits() {
-    // Enough particles for several chunks of the pair loop and parallel integration.
-    let text = default_scene_with(&[
-        ("particles", "4500"),
-        ("warmup_strain", "0.05"),
-        ("production_strain", "0.2"),
-    ]);
+    // Enough particles for several chunks of the pair loop and parallel
+    // integration; smooth, and with friction (torques spilled across chunks).
+    for base in [DEFAULT_SCENE, FRICTION_SCENE] {
+        same_bits_on_one_and_two_threads(base);
+    }
+}
+
+fn same_bits_on_one_and_two_threads(base: &str) {
+    let text = scene_with(
+        base,
+        &[
+            ("particles", "4500"),
+            ("warmup_strain", "0.05"),
+            ("production_strain", "0.2"),
+        ],
+    );
     let on = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

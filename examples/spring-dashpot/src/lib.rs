@@ -138,6 +138,7 @@ impl ContactLaw for SpringDashpot {
             energy: 0.5 * k_n * alpha * alpha,
             dissipated: gamma_n * v_end * v_end * pair.dt,
             new_contact: alpha - v_n * pair.dt <= 0.0,
+            ..PairForce::default()
         }
     }
 }
@@ -192,6 +193,7 @@ mod tests {
             approach_speed: -0.7,
             reduced_mass: 0.5,
             dt: 4e-5,
+            ..PairState::default()
         };
         let out = law.interact(&pair, &mut ());
         let v_end = pair.approach_speed - 0.5 * pair.dt * out.force / pair.reduced_mass;

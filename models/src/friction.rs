@@ -1,0 +1,249 @@
+//! Friction with rotations: the partially-latching spring along the line of
+//! centres, and a tangential spring with Coulomb slip across it (the
+//! spring-and-slider of Cundall & Strack (1979); Walton's frictional model
+//! with a constant tangential stiffness).
+//!
+//! With `n` the unit vector from `j` to `i` and `v_t` the sliding velocity
+//! of `i`'s surface over `j`'s at the contact point (spins included, see
+//! [`PairState::sliding_velocity`]):
+//!
+//! * normal force `F_n n`: the latching spring of
+//!   [`latching_spring`](crate::latching_spring), `K2 = K1 / e^2`;
+//! * tangential spring `s` (a length, kept per contact): each step it is
+//!   first turned into the current tangent plane, its length kept, then
+//!   stretched by `v_t dt`; the tangential force on `i` is `F_t = -K_t s`;
+//! * Coulomb slip: when `|F_t| > mu F_n`, `F_t` is cut to `mu F_n` along the
+//!   same direction and the spring to `s = -F_t / K_t` (the contact slides);
+//! * a latched contact (`F_n = 0`) carries no tangential force, and a new
+//!   contact starts with `s = 0`.
+//!
+//! Each sphere feels the torque of `F_t` about its centre, at the lever arm
+//! `R - alpha/2`. `K_t` is a stiffness (force per length, `m / t^2` in
+//! reduced units), `mu` a number.
+//!
+//! Energy bookkeeping: the pair stores `K2 (alpha - alpha0)^2 / 2 + |F_t|^2
+//! / (2 K_t)`. The tangential spring's dissipation in a step is the work
+//! done on it, `-(F_t(before) + F_t(after))/2 . v_t dt` (trapezoid rule),
+//! less the change of its stored energy: exactly zero while the contact
+//! sticks, the Coulomb work while it slides, and the spring's energy when
+//! the normal force falls to zero. A contact that parts still holding
+//! tangential energy takes it away uncounted; it is small, since `F_n` and
+//! with it `|F_t|` fall to zero before the spheres part.
+//!
+//! The time step resolves the faster of the normal contact and the
+//! tangential oscillation of a sticking contact, whose half period is
+//! `pi sqrt(m_t / K_t)` with `m_t = (2/7) m*` for equal solid spheres
+//! (`1/m_t = 1/m* + l_i^2/I_i + l_j^2/I_j`). With `K_t = (2/7) K1`, the
+//! default (LAMMPS's `gran/hooke/history` default as well), a sticking
+//! contact turns over tangentially in the time the normal spring takes to
+//! load.
+
+use crate::latching_spring::{ConstantRestitution, Latch, LatchingSpring};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use shearcell_core::engine::Simulation;
+use shearcell_core::error::{ConfigError, non_negative, positive, restitution};
+use shearcell_core::law::{ContactLaw, PairForce, PairState};
+use shearcell_core::law_spec::{LawSpec, Setup};
+use std::f64::consts::PI;
+
+/// `K_t / K1` when a scene gives no `kt`.
+pub const DEFAULT_KT_OVER_K1: f64 = 2.0 / 7.0;
+
+/// Per-contact memory: the normal spring's largest overlap and the
+/// tangential spring.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FrictionalContact {
+    /// The normal latching spring's history.
+    pub latch: Latch,
+    /// The tangential spring's stretch `s` (length units).
+    pub spring: DVec3,
+}
+
+/// The latching spring with a tangential spring `kt` and Coulomb slip at
+/// `mu`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LatchingFriction {
+    /// The normal part.
+    pub normal: LatchingSpring<ConstantRestitution>,
+    /// Tangential stiffness `K_t` (force per length).
+    pub kt: f64,
+    /// Coulomb friction coefficient `mu`.
+    pub mu: f64,
+}
+
+impl LatchingFriction {
+    /// Normal stiffness `k1` and restitution `e`, tangential stiffness `kt`,
+    /// friction coefficient `mu`.
+    pub fn new(k1: f64, e: f64, kt: f64, mu: f64) -> Self {
+        Self {
+            normal: LatchingSpring::constant(k1, e),
+            kt,
+            mu,
+        }
+    }
+}
+
+impl ContactLaw for LatchingFriction {
+    type History = FrictionalContact;
+    const SPINS: bool = true;
+
+    fn name(&self) -> &'static str {
+        "latching_friction"
+    }
+
+    #[inline(always)]
+    fn range(&self, sum_radii: f64) -> f64 {
+        sum_radii
+    }
+
+    fn contact_time(&self, reduced_mass: f64, max_approach_speed: f64) -> Option<f64> {
+        let normal = self.normal.contact_time(reduced_mass, max_approach_speed)?;
+        let sticking = PI * (2.0 / 7.0 * reduced_mass / self.kt).sqrt();
+        Some(normal.min(sticking))
+    }
+
+    #[inline(always)]
+    fn interact(&self, pair: &PairState, h: &mut FrictionalContact) -> PairForce {
+        let mut out = self.normal.interact(pair, &mut h.latch);
+        let n = pair.normal;
+        // Turned into the tangent plane, its length kept.
+        let old = h.spring;
+        let flat = old - n * old.dot(n);
+        let flat_sq = flat.length_squared();
+        let turned = if flat_sq > 0.0 {
+            flat * (old.length_squared() / flat_sq).sqrt()
+        } else {
+            DVec3::ZERO
+        };
+        let before = turned * -self.kt;
+        let mut spring = turned + pair.sliding_velocity * pair.dt;
+        let mut force = spring * -self.kt;
+        let limit = self.mu * out.force;
+        let size_sq = force.length_squared();
+        if size_sq > limit * limit {
+            force *= limit / size_sq.sqrt();
+            spring = force / -self.kt;
+        }
+        h.spring = spring;
+        let stored = |f: DVec3| 0.5 * f.length_squared() / self.kt;
+        let work = -0.5 * (before + force).dot(pair.sliding_velocity) * pair.dt;
+        out.dissipated += work - (stored(force) - stored(before));
+        out.energy += stored(force);
+        out.tangential = force;
+        out
+    }
+}
+
+/// Scene parameters of `latching_friction`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatchingFrictionSpec {
+    /// Loading stiffness `K1` (force per length).
+    pub k1: f64,
+    /// Normal coefficient of restitution `e` in (0, 1]; `K2 = K1 / e^2`.
+    pub e: f64,
+    /// Coulomb friction coefficient `mu >= 0` (`0`: smooth spheres that
+    /// still carry spins).
+    pub mu: f64,
+    /// Tangential stiffness `K_t` (force per length); default `(2/7) K1`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kt: Option<f64>,
+}
+
+#[typetag::serde(name = "latching_friction")]
+impl LawSpec for LatchingFrictionSpec {
+    fn instantiate(&self, setup: Setup) -> Result<Box<dyn Simulation>, ConfigError> {
+        let k1 = positive("law.k1", self.k1)?;
+        let e = restitution("law.e", self.e)?;
+        let mu = non_negative("law.mu", self.mu)?;
+        let kt = match self.kt {
+            Some(kt) => positive("law.kt", kt)?,
+            None => DEFAULT_KT_OVER_K1 * k1,
+        };
+        setup.into_engine(LatchingFriction::new(k1, e, kt, mu))
+    }
+
+    /// The normal restitution: kinetic theory for smooth spheres at this `e`
+    /// shows how far friction moves the flow from it.
+    fn restitution(&self) -> Option<f64> {
+        Some(self.e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sliding(overlap: f64, v_t: DVec3) -> PairState {
+        PairState {
+            distance: 1.0 - overlap,
+            overlap,
+            reduced_mass: 0.5,
+            dt: 1e-3,
+            normal: DVec3::X,
+            sliding_velocity: v_t,
+            ..PairState::default()
+        }
+    }
+
+    #[test]
+    fn a_sticking_contact_is_a_spring_and_a_sliding_one_is_capped_at_mu_fn() {
+        let law = LatchingFriction::new(1e4, 1.0, 2e3, 0.5);
+        let mut h = FrictionalContact::default();
+        // Sticks: F_t = -K_t v_t dt, nothing dissipated.
+        let out = law.interact(&sliding(1e-3, DVec3::new(0.0, 0.1, 0.0)), &mut h);
+        assert!((out.tangential - DVec3::new(0.0, -0.2, 0.0)).length() < 1e-12);
+        assert!(out.dissipated.abs() < 1e-15, "{}", out.dissipated);
+        // Slides: |F_t| = mu F_n = 5, the spring cut to match.
+        let out = law.interact(&sliding(1e-3, DVec3::new(0.0, 0.0, 100.0)), &mut h);
+        assert!((out.tangential.length() - 0.5 * out.force).abs() < 1e-12);
+        assert!((h.spring * -law.kt - out.tangential).length() < 1e-12);
+        assert!(out.dissipated > 0.0);
+    }
+
+    #[test]
+    fn the_spring_is_turned_into_the_new_tangent_plane_with_its_length() {
+        let law = LatchingFriction::new(1e4, 1.0, 2e3, 10.0);
+        let mut h = FrictionalContact {
+            latch: Latch { alpha_max: 1e-3 },
+            spring: DVec3::new(0.0, 1e-4, 0.0),
+        };
+        let mut pair = sliding(1e-3, DVec3::ZERO);
+        pair.normal = DVec3::new(1.0, 1.0, 0.0).normalize();
+        law.interact(&pair, &mut h);
+        assert!(h.spring.dot(pair.normal).abs() < 1e-18);
+        assert!((h.spring.length() - 1e-4).abs() < 1e-15);
+    }
+
+    #[test]
+    fn work_done_on_the_tangential_spring_is_stored_plus_dissipated() {
+        // A contact at a fixed overlap, dragged back and forth past the
+        // Coulomb limit: the trapezoid work in equals stored + dissipated.
+        let law = LatchingFriction::new(1e4, 0.8, 3e3, 0.3);
+        // Loaded already, so the normal spring neither stores more nor loses.
+        let loaded = Latch { alpha_max: 1e-3 };
+        let normal = law
+            .normal
+            .interact(&sliding(1e-3, DVec3::ZERO), &mut loaded.clone());
+        let mut h = FrictionalContact {
+            latch: loaded,
+            spring: DVec3::ZERO,
+        };
+        let (mut work, mut lost, mut stored, mut last) = (0.0, 0.0, 0.0, DVec3::ZERO);
+        for k in 0..20_000 {
+            let t = k as f64 * 1e-3;
+            let v_t = DVec3::new(0.0, (3.0 * t).sin(), 0.5 * (5.0 * t).cos());
+            let out = law.interact(&sliding(1e-3, v_t), &mut h);
+            work -= 0.5 * (last + out.tangential).dot(v_t) * 1e-3;
+            lost += out.dissipated;
+            stored = out.energy - normal.energy;
+            last = out.tangential;
+        }
+        assert!(lost > 0.1 * work, "it slid: {lost} of {work}");
+        assert!(
+            (work - stored - lost).abs() < 1e-9 * work,
+            "{work} {stored} {lost}"
+        );
+    }
+}
