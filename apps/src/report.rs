@@ -16,7 +16,8 @@
 //! State points are grouped by restitution law: `latching_spring` by `e`, and
 //! `variable_e` by its speed scale `v* = omega0/S` (with `e(v0)^2 = 1/(1 + v0/v*)`),
 //! so points that differ only in stiffness `K1` share a group (in the rigid limit
-//! the reduced results do not depend on it).
+//! the reduced results do not depend on it); `latching_friction` by `e` and
+//! `mu` (with no kinetic-theory curve: Lun et al. (1984) is for smooth spheres).
 
 use crate::plot::{self, Figure, Series};
 use crate::sweep::ResultsTable;
@@ -35,6 +36,13 @@ pub enum Law {
     /// `K2 = K1 + S F_max`, with speed scale `v* = omega0 / S`, so that
     /// `e(v0)^2 = 1 / (1 + v0 / v*)`.
     Variable(f64),
+    /// Friction with rotations: normal restitution `e`, Coulomb `mu`.
+    Frictional {
+        /// Normal restitution.
+        e: f64,
+        /// Coulomb coefficient.
+        mu: f64,
+    },
     /// Any other law, by name.
     Other(String),
 }
@@ -45,6 +53,7 @@ impl Law {
         match self {
             Self::Constant(e) => format!("e = {e}"),
             Self::Variable(v) => format!("variable e, v* = {v:.3}"),
+            Self::Frictional { e, mu } => format!("e = {e}, mu = {mu}"),
             Self::Other(name) => name.clone(),
         }
     }
@@ -54,6 +63,7 @@ impl Law {
         match self {
             Self::Constant(e) => format!("e{e}"),
             Self::Variable(_) => "variable-e".into(),
+            Self::Frictional { e, mu } => format!("e{e}-mu{mu}"),
             Self::Other(name) => name.clone(),
         }
     }
@@ -177,6 +187,10 @@ impl Study {
                     // Rounded so that K1 and S scaled together stay one group.
                     Law::Variable(round_to(((k1 / (0.5 * mass)).sqrt() / s).max(0.0), 4))
                 }
+                "latching_friction" => match (num(r, "config.law.e"), num(r, "config.law.mu")) {
+                    (Some(e), Some(mu)) => Law::Frictional { e, mu },
+                    _ => Law::Other(kind.into()),
+                },
                 other => Law::Other(other.to_string()),
             }
         };
@@ -184,7 +198,8 @@ impl Study {
         let rank = |l: &Law| match l {
             Law::Constant(e) => (0, -e),
             Law::Variable(v) => (1, *v),
-            Law::Other(_) => (2, 0.0),
+            Law::Frictional { e, mu } => (2, mu - e),
+            Law::Other(_) => (3, 0.0),
         };
         let mut laws: Vec<Law> = Vec::new();
         for r in &table.rows {
@@ -601,7 +616,7 @@ fn markdown(
             .iter()
             .map(Law::label)
             .collect::<Vec<_>>()
-            .join(", "),
+            .join("; "),
         list(&study.solids_fractions),
         list(&study.shear_rates),
     );
