@@ -118,6 +118,23 @@ pub fn cases() -> Vec<Case> {
             vec![("system.shear_rate", Some(gdot))],
         ));
     }
+    const FRICTION: (&str, Option<&str>) = ("law.type", Some("\"latching_friction\""));
+    for (mu, kt, nu, label) in [
+        ("0.1", None, None, "mu = 0.1"),
+        ("1.0", None, None, "mu = 1"),
+        ("10.0", None, Some("0.6"), "mu = 10, nu = 0.6"),
+        (
+            "0.5",
+            Some("2.857e7"),
+            None,
+            "mu = 0.5, kt = 100 x (2/7) k1",
+        ),
+    ] {
+        let mut edits = vec![FRICTION, ("law.mu", Some(mu))];
+        edits.extend(kt.map(|kt| ("law.kt", Some(kt))));
+        edits.extend(nu.map(|nu| ("system.solids_fraction", Some(nu))));
+        c.push((format!("friction, {label}"), edits));
+    }
     c.push((
         "r^-12 soft spheres, nu = 0.55".into(),
         vec![
