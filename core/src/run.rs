@@ -532,6 +532,7 @@ fn check_finite(sim: &dyn Simulation) -> Option<Abort> {
         ("position", &p.position),
         ("velocity", &p.velocity),
         ("force", &p.force),
+        ("spin", &p.spin),
     ] {
         if let Some(particle) = column.iter().position(|v| !v.is_finite()) {
             return Some(Abort::NonFinite {
@@ -546,7 +547,9 @@ fn check_finite(sim: &dyn Simulation) -> Option<Abort> {
 
 fn watch_runaway(sim: &dyn Simulation, watch: &mut RunawayWatch) -> Option<Abort> {
     let w = sim.world();
-    let energy = w.peculiar_kinetic_energy() + sim.pairs().stored_energy;
+    let energy = w.peculiar_kinetic_energy()
+        + w.particles.rotational_kinetic_energy()
+        + sim.pairs().stored_energy;
     let now = (energy, w.dissipated);
     let (e0, d0) = watch.start.replace(now)?;
     let (rise, lost) = (energy - e0, w.dissipated - d0);

@@ -23,6 +23,7 @@
 //! | `temperature_reduced` | `Temp*` | granular temperature `T = <c^2>/3` (mass-weighted: `sum m c^2 / (3 sum m)`) over `(sigma gdot)^2`, the summary's `T*` (unreduced `temperature` and `Temp` when `gdot = 0`) |
 //! | `kinetic_energy_per_particle` | `KinEng` | `sum (1/2) m c^2 / N` (peculiar) |
 //! | `potential_energy_per_particle` | `PotEng` | energy stored in the pairs `/ N` |
+//! | `rotational_energy_per_particle` | `RotEng` | `sum (1/2) I w^2 / N`, only with a law that spins the spheres |
 //! | `p_xx_reduced` ... `p_xy_reduced` | `Pxx*` ... `Pxy*` | instantaneous stresses over `rho_p sigma^2 gdot^2` (unreduced `p_xx` ... and `Pxx` ... when `gdot = 0`) |
 //! | `contacts` | `Contacts` | pairs with a non-zero force |
 //!
@@ -89,6 +90,10 @@ impl ObserverSpec for ThermoSpec {
         ]
         .map(String::from)
         .into();
+        if ctx.spins {
+            names.push("rotational_energy_per_particle".into());
+            header.push("RotEng".into());
+        }
         for (a, b) in STRESS {
             let (ra, rb) = (crate::record::AXES[a], crate::record::AXES[b]);
             names.push(format!("p_{ra}{rb}{suffix}"));
@@ -221,6 +226,9 @@ impl Observer for Thermo {
             0.5 * twice_ke / n,
             s.pairs.stored_energy / n,
         ];
+        if self.ctx.spins {
+            row.push(s.particles.rotational_kinetic_energy() / n);
+        }
         // glam is column-major: row a, column b is col(b)[a].
         row.extend(STRESS.map(|(a, b)| stress.col(b)[a]));
         row.push(s.pairs.active_pairs as f64);
@@ -380,14 +388,19 @@ mod tests {
         // One sphere of eight moving at c = (0, 2, 0) against the flow; at
         // gdot = 2, sigma = 1: T = 4/24 over (sigma gdot)^2 = 4, p_yy = 4/V
         // over rho_p (sigma gdot)^2 = 4.
+        // With spins, one sphere turning at 4 about z: I w^2 / 2 = 0.1 * 16 /
+        // 2 over 8 spheres, in the column after the potential energy.
         let ctx = ObserverContext {
             shear_rate: 2.0,
+            spins: true,
             ..context(None)
         };
         let mut log = spec().build(&ctx);
         let cell = LeesEdwardsCell::new(DVec3::splat(2.0), 2.0);
         let mut p = Particles::uniform(8, 1.0, 1.0);
         p.velocity[0] = DVec3::new(0.0, 2.0, 0.0);
+        p.keep_spins(true);
+        p.spin[3] = DVec3::new(0.0, 0.0, 4.0);
         let pairs = PairTotals::default();
         log.observe(&Sample::of_state((10, 0.01), &cell, &p, &pairs));
         let saved = log.save().unwrap();
@@ -399,6 +412,8 @@ mod tests {
         assert!((value("temperature_reduced") - 4.0 / 24.0 / 4.0).abs() < 1e-15);
         assert!((value("p_yy_reduced") - 0.4 / 4.0).abs() < 1e-15);
         assert!((value("kinetic_energy_per_particle") - 0.25).abs() < 1e-15);
+        assert!((value("rotational_energy_per_particle") - 0.1).abs() < 1e-15);
+        assert_eq!(names[6], "rotational_energy_per_particle");
     }
 
     #[test]

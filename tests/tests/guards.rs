@@ -4,7 +4,7 @@
 use shearcell_core::config::Scene;
 use shearcell_core::prepare::prepare;
 use shearcell_core::run::{Abort, run};
-use shearcell_tests::default_scene_with;
+use shearcell_tests::{FRICTION_SCENE, default_scene_with, scene_with};
 
 fn stop_of(
     text: &str,
@@ -45,6 +45,31 @@ fn a_non_finite_velocity_stops_the_run_and_names_the_particle() {
     });
     match stop {
         Some(Abort::NonFinite { particle: 17, .. }) | Some(Abort::Jump { particle: 17, .. }) => {}
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_non_finite_spin_stops_the_run_and_names_it() {
+    // Dilute, so that the sphere meets no other before the check (a contact
+    // would spread the infinity into forces, velocities and positions).
+    let text = scene_with(
+        FRICTION_SCENE,
+        &[
+            ("production_strain", "1.0"),
+            ("warmup_strain", "0.0"),
+            ("solids_fraction", "0.01"),
+        ],
+    );
+    let stop = stop_of(&text, |p| {
+        p.sim.world_mut().particles.spin[23].z = f64::INFINITY
+    });
+    match stop {
+        Some(Abort::NonFinite {
+            particle: 23,
+            what: "spin",
+            ..
+        }) => {}
         other => panic!("{other:?}"),
     }
 }
