@@ -16,8 +16,9 @@
 //! State points are grouped by restitution law: `latching_spring` by `e`, and
 //! `variable_e` by its speed scale `v* = omega0/S` (with `e(v0)^2 = 1/(1 + v0/v*)`),
 //! so points that differ only in stiffness `K1` share a group (in the rigid limit
-//! the reduced results do not depend on it); `latching_friction` by `e` and
-//! `mu` (with no kinetic-theory curve: Lun et al. (1984) is for smooth spheres).
+//! the reduced results do not depend on it); `latching_friction` by `e`, `mu`
+//! and `K_t / K1` (with no kinetic-theory curve: Lun et al. (1984) is for
+//! smooth spheres).
 
 use crate::plot::{self, Figure, Series};
 use crate::sweep::ResultsTable;
@@ -36,12 +37,15 @@ pub enum Law {
     /// `K2 = K1 + S F_max`, with speed scale `v* = omega0 / S`, so that
     /// `e(v0)^2 = 1 / (1 + v0 / v*)`.
     Variable(f64),
-    /// Friction with rotations: normal restitution `e`, Coulomb `mu`.
+    /// Friction with rotations: normal restitution `e`, Coulomb `mu`, and
+    /// tangential stiffness over `K1`.
     Frictional {
         /// Normal restitution.
         e: f64,
         /// Coulomb coefficient.
         mu: f64,
+        /// `K_t / K1`, rounded to four digits.
+        kt: f64,
     },
     /// Any other law, by name.
     Other(String),
@@ -53,7 +57,8 @@ impl Law {
         match self {
             Self::Constant(e) => format!("e = {e}"),
             Self::Variable(v) => format!("variable e, v* = {v:.3}"),
-            Self::Frictional { e, mu } => format!("e = {e}, mu = {mu}"),
+            Self::Frictional { e, mu, kt } if *kt == default_kt() => format!("e = {e}, mu = {mu}"),
+            Self::Frictional { e, mu, kt } => format!("e = {e}, mu = {mu}, kt/k1 = {kt}"),
             Self::Other(name) => name.clone(),
         }
     }
@@ -63,7 +68,7 @@ impl Law {
         match self {
             Self::Constant(e) => format!("e{e}"),
             Self::Variable(_) => "variable-e".into(),
-            Self::Frictional { e, mu } => format!("e{e}-mu{mu}"),
+            Self::Frictional { e, mu, kt } => format!("e{e}-mu{mu}-kt{kt}"),
             Self::Other(name) => name.clone(),
         }
     }
@@ -188,18 +193,25 @@ impl Study {
                     Law::Variable(round_to(((k1 / (0.5 * mass)).sqrt() / s).max(0.0), 4))
                 }
                 "latching_friction" => match (num(r, "config.law.e"), num(r, "config.law.mu")) {
-                    (Some(e), Some(mu)) => Law::Frictional { e, mu },
+                    (Some(e), Some(mu)) => {
+                        let kt = match (num(r, "config.law.kt"), num(r, "config.law.k1")) {
+                            (Some(kt), Some(k1)) => round_to(kt / k1, 4),
+                            _ => default_kt(),
+                        };
+                        Law::Frictional { e, mu, kt }
+                    }
                     _ => Law::Other(kind.into()),
                 },
                 other => Law::Other(other.to_string()),
             }
         };
-        // Constant e high to low, then variable, then others.
+        // Constant e high to low, then variable, then friction (e high to
+        // low, then mu and K_t low to high), then others.
         let rank = |l: &Law| match l {
-            Law::Constant(e) => (0, -e),
-            Law::Variable(v) => (1, *v),
-            Law::Frictional { e, mu } => (2, mu - e),
-            Law::Other(_) => (3, 0.0),
+            Law::Constant(e) => (0, -e, 0.0, 0.0),
+            Law::Variable(v) => (1, *v, 0.0, 0.0),
+            Law::Frictional { e, mu, kt } => (2, -e, *mu, *kt),
+            Law::Other(_) => (3, 0.0, 0.0, 0.0),
         };
         let mut laws: Vec<Law> = Vec::new();
         for r in &table.rows {
@@ -307,6 +319,12 @@ impl Study {
             })
             .collect()
     }
+}
+
+/// `K_t / K1` of a friction law that gives no `kt` (as
+/// `shearcell_models::friction::DEFAULT_KT_OVER_K1`), rounded as the groups.
+fn default_kt() -> f64 {
+    round_to(shearcell_models::friction::DEFAULT_KT_OVER_K1, 4)
 }
 
 fn round_to(x: f64, digits: i32) -> f64 {

@@ -244,7 +244,7 @@ impl<L: ContactLaw> Engine<L> {
         for (k, &o) in order.iter().enumerate() {
             new_of[o as usize] = k as u32;
         }
-        self.list.renumber(&new_of, &mut self.history);
+        self.list.renumber(&new_of, &mut self.history, L::swapped);
         self.world.particles.permute(&order);
     }
 
@@ -286,6 +286,8 @@ impl<L: ContactLaw> Engine<L> {
         tally: bool,
         stop_after: &(dyn Fn(Moved, f64) -> bool + Sync),
     ) -> usize {
+        // Particles set from outside (`world_mut`) may have come without.
+        self.world.particles.keep_spins(L::SPINS);
         let (mut done, mut kick) = (0, first_kick);
         while done < steps {
             let stepped = self.fused_job(steps - done, kick, tally, stop_after);
@@ -644,6 +646,11 @@ mod tests {
 
     /// 512 spheres at nu = 0.5 on a cubic lattice, hot and sheared.
     fn dense_sheared() -> Engine<Spring> {
+        dense_sheared_with(Spring)
+    }
+
+    /// [`dense_sheared`] with another law.
+    fn dense_sheared_with<L: ContactLaw>(law: L) -> Engine<L> {
         let n_side = 8;
         let edge = (512.0 * std::f64::consts::PI / 6.0 / 0.5f64).cbrt();
         let cell = LeesEdwardsCell::new(DVec3::splat(edge), 5.0);
@@ -655,7 +662,79 @@ mod tests {
         }
         p.velocity = thermal_velocities(3, &p.position, &cell, 3.0);
         let world = World::new(p, cell);
-        Engine::new(Spring, world, 1e-4, (0.3, 0.02), None).expect("fits")
+        Engine::new(law, world, 1e-4, (0.3, 0.02), None).expect("fits")
+    }
+
+    /// The test spring with a tangential spring and no Coulomb limit: its
+    /// history, the stretch of `i`'s surface over `j`'s, has a direction.
+    #[derive(Clone, Copy)]
+    struct Sticky;
+
+    impl ContactLaw for Sticky {
+        type History = DVec3;
+        const SPINS: bool = true;
+        fn name(&self) -> &'static str {
+            "sticky"
+        }
+        fn range(&self, sum_radii: f64) -> f64 {
+            sum_radii
+        }
+        fn contact_time(&self, _: f64, _: f64) -> Option<f64> {
+            None
+        }
+        fn interact(&self, pair: &PairState, h: &mut DVec3) -> PairForce {
+            *h += pair.sliding_velocity * pair.dt;
+            PairForce {
+                force: 1.6e5 * pair.overlap.max(0.0),
+                tangential: *h * -4e4,
+                ..PairForce::default()
+            }
+        }
+        fn swapped(h: DVec3) -> DVec3 {
+            -h
+        }
+    }
+
+    #[test]
+    fn sorting_the_particles_in_space_keeps_each_spheres_force_and_torque() {
+        // A pair whose spheres change places in the list has its oriented
+        // history turned round (ContactLaw::swapped): without that, the
+        // tangential force on both spheres of such a pair flips.
+        let mut sorted = dense_sheared_with(Sticky);
+        for _ in 0..300 {
+            sorted.step(false);
+        }
+        let mut kept = dense_sheared_with(Sticky);
+        kept.restore_state(sorted.save_state()).expect("same scene");
+        sorted.sort_in_space();
+        assert_ne!(sorted.world.particles.id, kept.world.particles.id);
+        for e in [&mut sorted, &mut kept] {
+            let w = &e.world;
+            e.list
+                .rebuild(&w.cell, &w.particles.position, &mut e.history, &mut e.team);
+            e.last = e.forces(true);
+        }
+        let by_id = |e: &Engine<Sticky>| {
+            let p = &e.world.particles;
+            let mut rows = vec![(DVec3::ZERO, DVec3::ZERO); p.len()];
+            for (k, &id) in p.id.iter().enumerate() {
+                rows[id as usize] = (p.force[k], p.torque[k]);
+            }
+            rows
+        };
+        let (a, b) = (by_id(&sorted), by_id(&kept));
+        let largest = b
+            .iter()
+            .map(|(f, t)| f.length().max(t.length()))
+            .fold(0.0, f64::max);
+        assert!(kept.pairs().active_pairs > 100 && largest > 0.0);
+        for (id, ((fa, ta), (fb, tb))) in a.iter().zip(&b).enumerate() {
+            // The same sums in another order: equal to rounding.
+            assert!(
+                (*fa - *fb).length() < 1e-9 * largest && (*ta - *tb).length() < 1e-9 * largest,
+                "sphere {id}: force {fa} against {fb}, torque {ta} against {tb}"
+            );
+        }
     }
 
     #[test]

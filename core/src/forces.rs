@@ -391,19 +391,19 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         }
         let particles = self.rows_of(rank);
         let mut mine = self.own(rank);
-        let spills = all
-            .iter()
-            .filter(|d| d.targets.start < particles.end && particles.start < d.targets.end);
+        // (A torque spill falls on particles of its chunk's force spill.)
+        let reaching = || {
+            all.iter()
+                .filter(|d| d.targets.start < particles.end && particles.start < d.targets.end)
+        };
         let first = particles.start;
-        let spills: Vec<_> = spills.collect();
-        add_spills(
-            spills.iter().map(|d| &d.spill),
-            particles.clone(),
-            |j, f| mine.force[j - first] -= f,
-        );
+        let forces = reaching().map(|d| &d.spill);
+        add_spills(forces, particles.clone(), |j, f| mine.force[j - first] -= f);
         if L::SPINS {
-            let torques = spills.iter().map(|d| &d.torque_spill);
-            add_spills(torques, particles, |j, t| mine.torque[j - first] -= t);
+            let torques = reaching().map(|d| &d.torque_spill);
+            add_spills(torques, particles.clone(), |j, t| {
+                mine.torque[j - first] -= t
+            });
         }
     }
 }

@@ -91,4 +91,24 @@ pub trait ContactLaw: Clone + Send + Sync + 'static {
 
     /// Force for one pair within range; may update the pair's history.
     fn interact(&self, pair: &PairState, history: &mut Self::History) -> PairForce;
+
+    /// A pair's history seen from its other sphere: when the engine
+    /// renumbers the particles (it sorts them in space now and then), a
+    /// pair's first sphere `i` can become its second. A history that is a
+    /// quantity of `i` relative to `j` (a tangential spring's stretch) must
+    /// change its sign here; the default keeps it, as a symmetric history
+    /// (a largest overlap) needs.
+    fn swapped(history: Self::History) -> Self::History {
+        history
+    }
+
+    /// The shortest time the step must resolve, which the automatic time
+    /// step divides (`dt = t / run.steps_per_contact`, and an explicit `dt`
+    /// is checked against it): by default
+    /// [`contact_time`](Self::contact_time). A law with a motion in contact
+    /// faster than the contact itself (a stiff tangential spring) gives it
+    /// here.
+    fn resolved_time(&self, reduced_mass: f64, max_approach_speed: f64) -> Option<f64> {
+        self.contact_time(reduced_mass, max_approach_speed)
+    }
 }

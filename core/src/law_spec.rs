@@ -54,7 +54,13 @@ impl Setup {
     /// Choose the time step for `law` and start the engine.
     pub fn into_engine<L: ContactLaw>(self, law: L) -> Result<Box<dyn Simulation>, ConfigError> {
         let t_c = law.contact_time(self.reduced_mass, self.max_approach_speed);
-        let dt = choose_dt(self.dt, t_c, self.steps_per_contact, self.allow_coarse_dt)?;
+        let resolved = law.resolved_time(self.reduced_mass, self.max_approach_speed);
+        let dt = choose_dt(
+            self.dt,
+            resolved,
+            self.steps_per_contact,
+            self.allow_coarse_dt,
+        )?;
         let mut engine = Engine::new(
             law,
             self.world,
@@ -68,7 +74,8 @@ impl Setup {
     }
 }
 
-/// The time step: explicit (checked against the contact time) or automatic.
+/// The time step: explicit (checked against the time the step must
+/// resolve, [`ContactLaw::resolved_time`]) or automatic.
 pub fn choose_dt(
     explicit: Option<f64>,
     contact_time: Option<f64>,
@@ -85,7 +92,7 @@ pub fn choose_dt(
                         "run.dt",
                         dt,
                         format!(
-                            "too coarse to resolve a contact: the shortest contact lasts t_c = {t_c:.4e}, \
+                            "too coarse to resolve a contact: the shortest contact time to resolve is t_c = {t_c:.4e}, \
                              so dt must be at most t_c/10 = {largest:.4e} (remove `dt` for the automatic \
                              t_c/{steps_per_contact}, or set run.allow_coarse_dt = true to force it)"
                         ),

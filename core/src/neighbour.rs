@@ -333,12 +333,15 @@ impl VerletList {
     /// Follow a reordering of the particles (`new_of[old]` is the new index):
     /// the inner list keeps only pairs with a non-default history, renumbered,
     /// so the next [`rebuild`](Self::rebuild) (which must follow: the outer
-    /// list is dropped) carries those histories over. The displacements are
-    /// permuted too.
+    /// list is dropped) carries those histories over; a pair whose spheres
+    /// change places in it has its history `swap`ped
+    /// ([`ContactLaw::swapped`](crate::law::ContactLaw::swapped)). The
+    /// displacements are permuted too.
     pub fn renumber<H: Copy + Default + PartialEq>(
         &mut self,
         new_of: &[u32],
         history: &mut Vec<H>,
+        swap: impl Fn(H) -> H,
     ) {
         let n = new_of.len();
         let mut kept: Vec<(u32, u32, H)> = Vec::new();
@@ -347,7 +350,12 @@ impl VerletList {
                 if history[k] != H::default() {
                     let (a, b) = (new_of[i], new_of[self.partner[k] as usize]);
                     let (row, other) = as_held(a as usize, b as usize, n);
-                    kept.push((row as u32, other as u32, history[k]));
+                    let h = if row == a as usize {
+                        history[k]
+                    } else {
+                        swap(history[k])
+                    };
+                    kept.push((row as u32, other as u32, h));
                 }
             }
         }
@@ -887,23 +895,31 @@ mod tests {
 
     #[test]
     fn history_follows_a_renumbering() {
-        let (cell, pos, mut list, mut hist) = three_in_contact();
-        set(&list, &mut hist, (0, 1), 10);
-        set(&list, &mut hist, (1, 2), 30);
-        // New order: old 2, old 0, old 1.
-        let order = [2u32, 0, 1];
-        let mut new_of = [0u32; 3];
-        for (k, &o) in order.iter().enumerate() {
-            new_of[o as usize] = k as u32;
+        // Of three, a pair {i, i + 1 mod 3} is held by i. A swapped history
+        // is marked by 1000 more.
+        // New order: old 2, old 0, old 1 (a rotation: every pair is held by
+        // the same sphere as before). Old (0,1) is new (1,2); old (1,2) is
+        // new (0,2); old (0,2) is new (0,1).
+        // New order: old 1, old 0, old 2 (a reflection: every pair changes
+        // hands). Old (0,1) is new (0,1); old (1,2) is new (0,2).
+        for (order, expect) in [
+            ([2u32, 0, 1], [((0, 1), 0), ((0, 2), 30), ((1, 2), 10)]),
+            ([1, 0, 2], [((0, 1), 1010), ((0, 2), 1030), ((1, 2), 0)]),
+        ] {
+            let (cell, pos, mut list, mut hist) = three_in_contact();
+            set(&list, &mut hist, (0, 1), 10);
+            set(&list, &mut hist, (1, 2), 30);
+            let mut new_of = [0u32; 3];
+            for (k, &o) in order.iter().enumerate() {
+                new_of[o as usize] = k as u32;
+            }
+            list.renumber(&new_of, &mut hist, |h| h + 1000);
+            // Only the pairs with a history are kept until the rebuild.
+            assert_eq!(listed(&list, 3).len(), 2);
+            let moved: Vec<DVec3> = order.iter().map(|&o| pos[o as usize]).collect();
+            list.rebuild(&cell, &moved, &mut hist, &mut Team::solo());
+            assert_eq!(with_history(&list, &hist, 3), expect.to_vec(), "{order:?}");
         }
-        list.renumber(&new_of, &mut hist);
-        // Only the pairs with a history are kept until the rebuild.
-        assert_eq!(listed(&list, 3), vec![(0, 2), (1, 2)]);
-        let moved: Vec<DVec3> = order.iter().map(|&o| pos[o as usize]).collect();
-        list.rebuild(&cell, &moved, &mut hist, &mut Team::solo());
-        // Old (0,1) is new (1,2); old (1,2) is new (0,2); old (0,2) is new (0,1).
-        let expect = vec![((0, 1), 0), ((0, 2), 30), ((1, 2), 10)];
-        assert_eq!(with_history(&list, &hist, 3), expect);
     }
 
     #[test]

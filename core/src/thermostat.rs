@@ -10,6 +10,8 @@ pub enum Thermostat {
     /// Constant kinetic energy: after each step the peculiar velocities
     /// `c_i = v_i - shear_rate * y_i * e_x` are scaled so that
     /// `(1/N) sum (1/2) m_i c_i^2 = kinetic_energy` (energy units per particle).
+    /// Translations only: spins (of a law that has them) are left as they
+    /// are, unlike LAMMPS's `temp/sphere`, which counts them.
     Isokinetic {
         /// Target peculiar kinetic energy per particle.
         kinetic_energy: f64,

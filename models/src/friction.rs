@@ -21,6 +21,15 @@
 //! `R - alpha/2`. `K_t` is a stiffness (force per length, `m / t^2` in
 //! reduced units), `mu` a number.
 //!
+//! Against LAMMPS's `gran/hooke/history`: no tangential dashpot (its
+//! `gamma_t`; a sticking contact here oscillates undamped, and loses energy
+//! only by sliding), the spring turned into the tangent plane with its length
+//! kept (as `pair granular` does; `hooke/history` projects it and rescales
+//! only at the Coulomb limit), the normal force the latching spring's rather
+//! than a spring-dashpot, and no rolling or twisting resistance. Walton's own
+//! model softens `K_t` as `|F_t|` nears `mu F_n` (Mindlin-Deresiewicz); here
+//! it is constant.
+//!
 //! Energy bookkeeping: the pair stores `K2 (alpha - alpha0)^2 / 2 + |F_t|^2
 //! / (2 K_t)`. The tangential spring's dissipation in a step is the work
 //! done on it, `-(F_t(before) + F_t(after))/2 . v_t dt` (trapezoid rule),
@@ -30,8 +39,9 @@
 //! tangential energy takes it away uncounted; it is small, since `F_n` and
 //! with it `|F_t|` fall to zero before the spheres part.
 //!
-//! The time step resolves the faster of the normal contact and the
-//! tangential oscillation of a sticking contact, whose half period is
+//! The contact time is the normal contact's; the time step resolves the
+//! faster of it and the tangential oscillation of a sticking contact, whose
+//! half period is
 //! `pi sqrt(m_t / K_t)` with `m_t = (2/7) m*` for equal solid spheres
 //! (`1/m_t = 1/m* + l_i^2/I_i + l_j^2/I_j`). With `K_t = (2/7) K1`, the
 //! default (LAMMPS's `gran/hooke/history` default as well), a sticking
@@ -97,10 +107,26 @@ impl ContactLaw for LatchingFriction {
         sum_radii
     }
 
+    /// The normal contact's duration (the latching spring's).
     fn contact_time(&self, reduced_mass: f64, max_approach_speed: f64) -> Option<f64> {
-        let normal = self.normal.contact_time(reduced_mass, max_approach_speed)?;
+        self.normal.contact_time(reduced_mass, max_approach_speed)
+    }
+
+    /// The shorter of the normal contact and a sticking contact's
+    /// tangential half period.
+    fn resolved_time(&self, reduced_mass: f64, max_approach_speed: f64) -> Option<f64> {
+        let normal = self.contact_time(reduced_mass, max_approach_speed)?;
         let sticking = PI * (2.0 / 7.0 * reduced_mass / self.kt).sqrt();
         Some(normal.min(sticking))
+    }
+
+    /// The spring is the stretch of `i`'s surface over `j`'s: seen from `j`,
+    /// its opposite.
+    fn swapped(h: FrictionalContact) -> FrictionalContact {
+        FrictionalContact {
+            spring: -h.spring,
+            ..h
+        }
     }
 
     #[inline(always)]
@@ -217,33 +243,50 @@ mod tests {
     }
 
     #[test]
-    fn work_done_on_the_tangential_spring_is_stored_plus_dissipated() {
-        // A contact at a fixed overlap, dragged back and forth past the
-        // Coulomb limit: the trapezoid work in equals stored + dissipated.
+    fn a_sliding_contact_dissipates_coulomb_work_and_a_sticking_one_nothing() {
+        // At a fixed overlap, loaded already: the normal spring neither
+        // stores more nor loses.
         let law = LatchingFriction::new(1e4, 0.8, 3e3, 0.3);
-        // Loaded already, so the normal spring neither stores more nor loses.
-        let loaded = Latch { alpha_max: 1e-3 };
-        let normal = law
-            .normal
-            .interact(&sliding(1e-3, DVec3::ZERO), &mut loaded.clone());
-        let mut h = FrictionalContact {
-            latch: loaded,
+        let loaded = FrictionalContact {
+            latch: Latch { alpha_max: 1e-3 },
             spring: DVec3::ZERO,
         };
-        let (mut work, mut lost, mut stored, mut last) = (0.0, 0.0, 0.0, DVec3::ZERO);
+        let f_n = law
+            .interact(&sliding(1e-3, DVec3::ZERO), &mut loaded.clone())
+            .force;
+        // Dragged at a constant 2 along y: once the spring has reached mu
+        // F_n, each step dissipates mu F_n |v_t| dt, the Coulomb work.
+        let mut h = loaded;
+        let v_t = DVec3::new(0.0, 2.0, 0.0);
+        let mut steps = Vec::new();
+        for _ in 0..50 {
+            steps.push(law.interact(&sliding(1e-3, v_t), &mut h));
+        }
+        let coulomb = 0.3 * f_n * 2.0 * 1e-3;
+        let last = steps.last().unwrap();
+        assert!(
+            (last.dissipated / coulomb - 1.0).abs() < 1e-12,
+            "{}",
+            last.dissipated
+        );
+        assert!((last.tangential.length() - 0.3 * f_n).abs() < 1e-12);
+        // Back and forth inside the limit (stretches up to 0.67, so |F_t| up
+        // to 2000 against mu F_n = 1e4): it sticks, and loses nothing but
+        // rounding over 20000 steps, against a stored energy of up to 667.
+        let sticky = LatchingFriction { mu: 1000.0, ..law };
+        let mut h = loaded;
+        let mut lost = 0.0;
         for k in 0..20_000 {
             let t = k as f64 * 1e-3;
             let v_t = DVec3::new(0.0, (3.0 * t).sin(), 0.5 * (5.0 * t).cos());
-            let out = law.interact(&sliding(1e-3, v_t), &mut h);
-            work -= 0.5 * (last + out.tangential).dot(v_t) * 1e-3;
-            lost += out.dissipated;
-            stored = out.energy - normal.energy;
-            last = out.tangential;
+            lost += sticky.interact(&sliding(1e-3, v_t), &mut h).dissipated;
         }
-        assert!(lost > 0.1 * work, "it slid: {lost} of {work}");
-        assert!(
-            (work - stored - lost).abs() < 1e-9 * work,
-            "{work} {stored} {lost}"
-        );
+        assert!(lost.abs() < 1e-9, "{lost}");
+        // The normal force let go (latched: 0 < alpha < alpha0): the spring's
+        // stored energy is dissipated, and no force is left.
+        let stored = 0.5 * (h.spring * sticky.kt).length_squared() / sticky.kt;
+        let out = sticky.interact(&sliding(1e-4, DVec3::ZERO), &mut h);
+        assert_eq!((out.force, out.tangential), (0.0, DVec3::ZERO));
+        assert!(stored > 0.0 && (out.dissipated / stored - 1.0).abs() < 1e-12);
     }
 }

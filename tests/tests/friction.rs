@@ -69,9 +69,12 @@ fn a_sliding_impact_turns_mu_of_the_normal_impulse_into_tangential_impulse() {
         let (before, after, _) = impact(law, v_t, [DVec3::ZERO; 2]);
         let impulse = after.velocity[0] - before.velocity[0];
         let (normal, tangential) = (-impulse.x, DVec3::new(0.0, impulse.y, impulse.z));
+        // theta / (2 mu), and a fifth more for the arm's shortening by up to
+        // alpha / R = 2e-3 (measured 0.0328 and 0.0033 of 0.0316 and 0.0032).
+        let bound = 0.6 * theta / mu;
         let error = tangential.length() / normal / mu - 1.0;
         assert!(
-            error.abs() < theta / mu,
+            error.abs() < bound,
             "K1 = {k1}: J_t / J_n = {} against mu = {mu} (theta = {theta})",
             tangential.length() / normal
         );
@@ -79,12 +82,12 @@ fn a_sliding_impact_turns_mu_of_the_normal_impulse_into_tangential_impulse() {
         // The tangential impulse opposes the sliding.
         assert!(tangential.dot(sliding_velocity(&before)) < 0.0);
         // Its torque: I dw = R J_t x n (n from 1 to 0, R = 1/2) on both,
-        // within the turn of n and the overlap's shortening of the arm.
+        // within the same bound (measured 0.0326 and 0.0032).
         let torque = tangential.cross(DVec3::NEG_X) * 0.5;
         for k in 0..2 {
             let turned = (after.spin[k] - before.spin[k]) * moment_of_inertia(1.0, 0.5);
             assert!(
-                (turned - torque).length() < theta / mu * torque.length(),
+                (turned - torque).length() < bound * torque.length(),
                 "K1 = {k1}, sphere {k}: I dw = {turned} against R J_t x n = {torque}"
             );
         }
@@ -202,8 +205,8 @@ fn under_shear_the_work_done_is_dissipated_with_the_spins_energy_in_the_books() 
     let s = friction_run();
     let (rotational, rotational_err) = quantity(s, "rotational_energy_density");
     let (kinetic, _) = quantity(s, "kinetic_energy_density");
-    // The spins hold a share of the energy like the translations' (0.66 of
-    // it here), so leaving them out of the books would show at once.
+    // The spins hold a share of the energy like the translations' (0.645 of
+    // it here).
     assert!(
         rotational > 0.1 * kinetic && rotational > 10.0 * rotational_err,
         "rotational {rotational} against kinetic {kinetic}"
@@ -216,25 +219,26 @@ fn under_shear_the_work_done_is_dissipated_with_the_spins_energy_in_the_books() 
 }
 
 #[test]
-fn torques_balance_on_average_and_the_spheres_turn_with_half_the_vorticity() {
+fn torques_balance_on_average_and_the_spheres_turn_with_the_flow() {
     // The total spin stays bounded, so the antisymmetric part of the stress
-    // (the torque density) averages to zero. With it, kinetic theory for
-    // rough spheres (Lun 1991) has a uniform shear turn its spheres at half
-    // its vorticity, <w_z> = -gdot/2, as here at nu = 0.3 (sweeps/friction.toml
-    // finds it at nu = 0.1 and 0.3 for every mu, and 2 to 7 sigma short of it
-    // at nu = 0.5, -0.474 to -0.490, where contacts last). Two checks at a
-    // family-wise false-alarm rate of 0.3 %: 3.2 sigma each.
-    const Z: f64 = 3.2;
+    // (the torque density) averages to zero: 3.2 sigma (its error levels
+    // off here).
     let s = friction_run();
     let (antisymmetric, a_err) = quantity(s, "antisymmetric_stress_reduced");
     let (p_xy, _) = quantity(s, "p_xy_reduced");
     assert!(
-        antisymmetric.abs() < Z * a_err && a_err < 0.01 * p_xy.abs(),
+        antisymmetric.abs() < 3.2 * a_err && a_err < 0.01 * p_xy.abs(),
         "(p_xy - p_yx)/2 = {antisymmetric} ± {a_err} (p_xy* = {p_xy})"
     );
+    // Kinetic theory for rough spheres (Lun 1991) has a uniform shear turn
+    // its spheres at half its vorticity, <w_z> = -gdot/2. Not an exact law,
+    // and the error of the mean spin is often a lower bound (no plateau):
+    // sweeps/friction.toml finds -0.47 to -0.51 at nu = 0.3 and 0.5. So the
+    // test asks for the sense and a tenth: a spin driven the wrong way, or
+    // not at all, fails it.
     let (spin, spin_err) = quantity(s, "mean_spin_z_reduced");
     assert!(
-        (spin + 0.5).abs() < Z * spin_err && spin_err < 0.05,
+        (spin + 0.5).abs() < 0.05,
         "<w_z>/gdot = {spin} ± {spin_err}"
     );
 }
@@ -242,7 +246,8 @@ fn torques_balance_on_average_and_the_spheres_turn_with_half_the_vorticity() {
 #[test]
 fn friction_raises_the_stress_ratio_over_smooth_spheres() {
     // Walton & Braun (1986) expected 1.5 to 1.6 times the smooth spheres'
-    // |p_xy/p_yy| from their discs; here mu = 0.5 gives about 1.7. The test
+    // |p_xy/p_yy| from their discs; here mu = 0.5 gives 1.70 (0.657 against
+    // 0.386, a rise of 0.27 against a combined error of 0.006). The test
     // asks only for a rise well outside the errors.
     let rough = quantity(friction_run(), "friction_ratio");
     let smooth = quantity(&run_scene(DEFAULT_SCENE), "friction_ratio");
@@ -258,30 +263,24 @@ fn friction_raises_the_stress_ratio_over_smooth_spheres() {
 }
 
 #[test]
-fn the_energy_books_close_step_by_step_and_better_with_a_finer_step() {
+fn the_energy_books_close_step_by_step_while_the_spheres_spin_up() {
     // `energy_balance` integrates the shear work every step and compares it
     // with the dissipation and the change of the energy held (translation,
     // rotation, springs): what is left is the integrator's error and the
-    // tangential energy a contact takes away when it parts. Measured over 20
-    // strains: 1.07e-5 at 50 steps per contact, 1.5e-6 at 200. (With p_xy
-    // in place of p_yx for the work, the torques' share is missed: 2.6e-5
-    // and -2.4e-3.)
-    let residual = |steps_per_contact: &str| {
-        let mut scene = FRICTION_SCENE
-            .replace("steps_per_contact = 50", steps_per_contact)
-            .replace("production_strain = 100.0", "production_strain = 20.0");
-        scene.push_str("\n[[observers]]\ntype = \"energy_balance\"\n");
-        quantity(&run_scene(&scene), "energy_balance_residual").0
-    };
-    let (coarse, fine) = (
-        residual("steps_per_contact = 50"),
-        residual("steps_per_contact = 200"),
-    );
-    assert!(coarse.abs() < 1e-4, "at 50 steps per contact: {coarse}");
-    assert!(
-        fine.abs() < 0.5 * coarse.abs(),
-        "{fine} at 200 against {coarse} at 50"
-    );
+    // tangential energy a contact takes away when it parts. Production
+    // starts from rest in spin, so the spheres take up an angular momentum
+    // of about N I gdot / 2 = 6.25 in it; the work done by p_xy instead of
+    // p_yx differs by gdot times that, 3e-3 of the work. Measured over 20
+    // strains: 1.5e-6 (with p_xy: -2.3e-3).
+    let scene = FRICTION_SCENE
+        .replace("warmup_strain = 20.0", "warmup_strain = 0.0")
+        .replace("production_strain = 100.0", "production_strain = 20.0")
+        + "\n[[observers]]\ntype = \"energy_balance\"\n[[observers]]\ntype = \"velocity\"\n";
+    let s = run_scene(&scene);
+    let residual = quantity(&s, "energy_balance_residual").0;
+    assert!(residual.abs() < 2e-5, "residual {residual}");
+    // It did spin up.
+    assert!(quantity(&s, "mean_spin_z_reduced").0 < -0.3);
 }
 
 #[test]
@@ -312,4 +311,20 @@ fn the_torques_add_up_to_the_antisymmetric_virial_across_chunks() {
         "sum of torques {total} against -sum d x F = {}",
         -d_cross_f
     );
+}
+
+#[test]
+fn particles_set_from_outside_get_their_spin_columns_back() {
+    let law = LatchingFriction::new(K1, 0.8, DEFAULT_KT_OVER_K1 * K1, 0.5);
+    let half = DVec3::new(0.5, 0.3, 0.0);
+    let mut engine = collide(law, [half, -half], [DVec3::ZERO; 2], 1e-5, |_| {});
+    // New spheres, 0.01 deep in contact, without spin columns.
+    let mut fresh = Particles::uniform(2, 1.0, 1.0);
+    fresh.position = vec![DVec3::new(4.0, 5.0, 5.0), DVec3::new(4.99, 5.0, 5.0)];
+    fresh.velocity = vec![half, -half];
+    engine.world_mut().particles = fresh;
+    engine.step(true);
+    let p = &engine.world().particles;
+    assert_eq!((p.spin.len(), p.torque.len()), (2, 2));
+    assert!(p.torque[0].length() > 0.0 && p.spin[0].length() > 0.0);
 }

@@ -357,14 +357,17 @@ fn a_low_slope_at_high_nu_counts_only_below_the_mid_ranges() {
 fn the_report_keeps_each_friction_coefficient_a_series_of_its_own() {
     let tmp = TempDir(std::env::temp_dir().join(format!("shearcell-mu-{}", std::process::id())));
     let mut csv = String::from(
-        "id,config.law.type,config.law.e,config.law.mu,config.system.solids_fraction,\
-         config.system.shear_rate,pressure_mean,pressure_stderr,pressure_plateau\n",
+        "id,config.law.type,config.law.e,config.law.mu,config.law.k1,config.law.kt,\
+         config.system.solids_fraction,config.system.shear_rate,pressure_mean,pressure_stderr,\
+         pressure_plateau\n",
     );
-    for mu in [0.5, 0.1] {
+    // Two friction coefficients at the default K_t = (2/7) K1, and one of
+    // them again at K_t = K1 / 2.
+    for (mu, kt) in [(0.5, ""), (0.1, ""), (0.5, "5e5")] {
         for gdot in [1.0f64, 10.0] {
             let p = mu * gdot * gdot;
             csv.push_str(&format!(
-                "mu-{mu}_gdot-{gdot},latching_friction,0.8,{mu},0.3,{gdot},{p},{},true\n",
+                "mu-{mu}-{kt}_gdot-{gdot},latching_friction,0.8,{mu},1e6,{kt},0.3,{gdot},{p},{},true\n",
                 1e-3 * p
             ));
         }
@@ -374,11 +377,11 @@ fn the_report_keeps_each_friction_coefficient_a_series_of_its_own() {
     let written = report::write(&tmp.0, &tmp.0.join("report")).expect("report");
     let md = std::fs::read_to_string(written.markdown).unwrap();
     assert!(
-        md.contains("laws e = 0.8, mu = 0.1; e = 0.8, mu = 0.5;"),
+        md.contains("laws e = 0.8, mu = 0.1; e = 0.8, mu = 0.5; e = 0.8, mu = 0.5, kt/k1 = 0.5;"),
         "{md}"
     );
-    for mu in ["0.1", "0.5"] {
-        let row = format!("| e = 0.8, mu = {mu} | 0.3 | 2.0000 |");
+    for law in ["mu = 0.1", "mu = 0.5", "mu = 0.5, kt/k1 = 0.5"] {
+        let row = format!("| e = 0.8, {law} | 0.3 | 2.0000 |");
         assert!(md.contains(&row), "no `{row}` in\n{md}");
     }
 }
