@@ -50,6 +50,9 @@ pub struct Config {
     pub skin: Option<f64>,
     /// Inner-list skin in diameters (`None`: the scene default).
     pub inner_skin: Option<f64>,
+    /// Coulomb friction coefficient: the scene with friction and rotations
+    /// (`latching_friction`, `kt = (2/7) k1`); `None`: frictionless.
+    pub mu: Option<f64>,
 }
 
 /// One measurement.
@@ -66,6 +69,9 @@ pub struct Record {
     /// Inner-list skin in diameters.
     #[serde(default)]
     pub inner_skin: f64,
+    /// Coulomb friction coefficient (absent: frictionless).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu: Option<f64>,
     /// Timed steps.
     pub steps: u64,
     /// Particle-steps per wall-clock second over the timed steps.
@@ -99,10 +105,22 @@ pub struct Phases {
     pub observers: f64,
 }
 
-/// The benchmark scene as TOML.
-pub fn scene_toml(n: usize, nu: f64, skin: Option<f64>, inner_skin: Option<f64>) -> String {
+/// The benchmark scene of `c` as TOML.
+pub fn scene_toml(c: &Config) -> String {
+    let Config {
+        n,
+        nu,
+        skin,
+        inner_skin,
+        mu,
+        ..
+    } = *c;
     let m_star = 0.5;
     let k1 = m_star * (std::f64::consts::PI * (1.0 + RESTITUTION) / (2.0 * CONTACT_TIME)).powi(2);
+    let law = match mu {
+        None => "type = \"latching_spring\"".to_string(),
+        Some(mu) => format!("type = \"latching_friction\"\nmu = {mu:?}"),
+    };
     format!(
         r#"name = "bench-{n}-{nu}"
 seed = 7
@@ -110,7 +128,7 @@ seed = 7
 particles = {n}
 solids_fraction = {nu}
 [law]
-type = "latching_spring"
+{law}
 k1 = {k1:e}
 e = {RESTITUTION}
 [initial]
@@ -145,6 +163,7 @@ pub fn measure(c: Config) -> Result<Record> {
         threads,
         skin,
         inner_skin,
+        mu: c.mu,
         steps,
         particle_steps_per_second: rate(n, steps, wall),
         peak_rss_bytes: peak_rss_bytes().unwrap_or(0),
@@ -163,7 +182,7 @@ pub fn measure(c: Config) -> Result<Record> {
 /// The benchmark scene of `c` prepared on a team of the current rayon
 /// pool's thread count.
 fn prepared(c: &Config) -> Result<Prepared> {
-    let scene = Scene::from_toml(&scene_toml(c.n, c.nu, c.skin, c.inner_skin))?;
+    let scene = Scene::from_toml(&scene_toml(c))?;
     Ok(prepare(scene)?)
 }
 
@@ -450,6 +469,9 @@ pub fn measure_all(configs: &[Config]) -> Result<Vec<Record>> {
         }
         if let Some(s) = c.inner_skin {
             child.args(["--inner-skin", &s.to_string()]);
+        }
+        if let Some(mu) = c.mu {
+            child.args(["--mu", &mu.to_string()]);
         }
         // Its table would repeat the one printed here at the end.
         child.stdout(std::process::Stdio::null());

@@ -120,6 +120,11 @@ enum Command {
         /// Inner-list skins in diameters (default: the scene default, run.inner_skin).
         #[arg(long, value_delimiter = ',')]
         inner_skin: Vec<f64>,
+        /// Friction with rotations: the scene's law becomes
+        /// `latching_friction` with this Coulomb coefficient (kt = (2/7) k1);
+        /// default frictionless.
+        #[arg(long)]
+        mu: Option<f64>,
         /// Write the records as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -141,7 +146,7 @@ enum Command {
         /// Instead of the scene, time the engine's kick-drift on one thread
         /// and on all (or the largest --threads count) at once, and print
         /// the speed-up the cores allow now (see bench/lammps/README.md).
-        #[arg(long, conflicts_with_all = ["paired", "scene", "n", "nu", "skin", "inner_skin", "rounds"])]
+        #[arg(long, conflicts_with_all = ["paired", "scene", "n", "nu", "skin", "inner_skin", "mu", "rounds"])]
         cores: bool,
     },
 }
@@ -225,6 +230,7 @@ fn dispatch(command: Command) -> Result<()> {
             threads,
             skin,
             inner_skin,
+            mu,
             json,
             scene,
             paired,
@@ -237,8 +243,15 @@ fn dispatch(command: Command) -> Result<()> {
             let first = |v: &[f64]| v.first().copied();
             match (scene, n.first(), nu.first()) {
                 (true, Some(&n), Some(&nu)) => {
-                    let toml = crate::bench::scene_toml;
-                    print!("{}", toml(n, nu, first(&skin), first(&inner_skin)));
+                    let c = crate::bench::Config {
+                        n,
+                        nu,
+                        threads: 1,
+                        skin: first(&skin),
+                        inner_skin: first(&inner_skin),
+                        mu,
+                    };
+                    print!("{}", crate::bench::scene_toml(&c));
                     Ok(())
                 }
                 (true, ..) => Err(anyhow::anyhow!("bench --scene needs an --n and a --nu")),
@@ -247,6 +260,7 @@ fn dispatch(command: Command) -> Result<()> {
                     nu,
                     threads,
                     (skin, inner_skin),
+                    mu,
                     paired.then_some(rounds),
                     json,
                 ),
@@ -546,6 +560,7 @@ fn bench(
     nu: Vec<f64>,
     threads: Vec<usize>,
     (skin, inner_skin): (Vec<f64>, Vec<f64>),
+    mu: Option<f64>,
     paired_rounds: Option<usize>,
     json: Option<PathBuf>,
 ) -> Result<()> {
@@ -577,6 +592,7 @@ fn bench(
                             threads,
                             skin,
                             inner_skin,
+                            mu,
                         });
                     }
                 }

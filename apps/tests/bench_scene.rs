@@ -45,3 +45,47 @@ fn the_printed_benchmark_scene_runs_with_the_benchmarks_contact_time() {
     assert_eq!(s["steps"], 200);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_benchmark_scene_with_mu_is_the_same_scene_with_friction() {
+    let scene = |extra: &[&str]| {
+        let out = shearcell()
+            .args(["bench", "--scene", "--n", "1000", "--nu", "0.5"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let (smooth, rough) = (scene(&[]), scene(&["--mu", "0.5"]));
+    assert!(
+        rough.contains("type = \"latching_friction\"\nmu = 0.5\n"),
+        "{rough}"
+    );
+    // Nothing else differs.
+    let rest = rough.replace(
+        "type = \"latching_friction\"\nmu = 0.5\n",
+        "type = \"latching_spring\"\n",
+    );
+    assert_eq!(rest, smooth);
+    // It runs, with spins.
+    let dir = std::env::temp_dir().join(format!("shearcell-bench-mu-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("scene.toml");
+    std::fs::write(
+        &file,
+        rough.replace("production_time = 1.0", "production_time = 0.02"),
+    )
+    .unwrap();
+    let run = shearcell()
+        .args(["run", "--quiet", "--out"])
+        .arg(dir.join("run"))
+        .arg(&file)
+        .status()
+        .unwrap();
+    assert!(run.success());
+    let summary = std::fs::read_to_string(dir.join("run/summary.json")).unwrap();
+    assert!(summary.contains("rotational_energy_density"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
