@@ -142,13 +142,18 @@ impl SystemSettings {
 #[serde(deny_unknown_fields)]
 pub struct RunSettings {
     /// Time step. When absent, `dt = t_c / steps_per_contact` with `t_c` the
-    /// shortest contact duration the law can produce.
+    /// shortest contact duration the law can produce (or, for a law with a
+    /// faster motion in contact, that motion's time: a stiff tangential
+    /// spring's half period, [`ContactLaw::resolved_time`](crate::law::ContactLaw::resolved_time)).
+    /// `summary.json`'s `config.resolved.steps_per_contact` is the contact
+    /// duration over `dt`, so then more than this key.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
     /// Steps per binary contact for the automatic time step (default 50).
     #[serde(default = "default_steps_per_contact")]
     pub steps_per_contact: f64,
-    /// Accept an explicit `dt` coarser than `t_c / 10` (results will be poor).
+    /// Accept an explicit `dt` coarser than `t_c / 10` (the `t_c` of `dt`;
+    /// results will be poor).
     #[serde(default)]
     pub allow_coarse_dt: bool,
     /// Warm-up length in strain units `gdot * t` (give this or `warmup_time`).

@@ -229,6 +229,28 @@ mod tests {
     }
 
     #[test]
+    fn the_pair_seen_from_its_other_sphere_gives_the_opposite_force() {
+        // After a few steps of a sticking contact, the same pair with i and j
+        // exchanged (normal and sliding velocity reversed, the history
+        // swapped) must go on with the opposite tangential force, as the
+        // engine's sort in space exchanges them.
+        let law = LatchingFriction::new(1e4, 0.8, 3e3, 10.0);
+        let v_t = DVec3::new(0.0, 0.3, -0.2);
+        let mut h = FrictionalContact::default();
+        for _ in 0..5 {
+            law.interact(&sliding(1e-3, v_t), &mut h);
+        }
+        let mut seen_from_j = LatchingFriction::swapped(h);
+        let from_i = law.interact(&sliding(1e-3, v_t), &mut h);
+        let mut flipped = sliding(1e-3, -v_t);
+        flipped.normal = -flipped.normal;
+        let from_j = law.interact(&flipped, &mut seen_from_j);
+        assert!(from_i.tangential.length() > 0.0);
+        assert!((from_i.tangential + from_j.tangential).length() < 1e-12);
+        assert_eq!(from_i.force, from_j.force);
+    }
+
+    #[test]
     fn the_spring_is_turned_into_the_new_tangent_plane_with_its_length() {
         let law = LatchingFriction::new(1e4, 1.0, 2e3, 10.0);
         let mut h = FrictionalContact {
