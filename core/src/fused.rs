@@ -1,7 +1,8 @@
 //! Steps of a run in one team job: kick, drift and pair loop, step after step.
 //!
 //! Each member kicks and drifts its own particles (the block of chunks it
-//! also owns in the pair loop); once every member has moved its particles,
+//! also owns in the pair loop; and kicks their spins, for a law that has
+//! them); once every member has moved its particles,
 //! it runs the pair loop over its own rows; once every member is done with
 //! that, it adds the reactions spilled onto its particles and goes on to the
 //! next step's kick, with no barrier in between ([`Team::run_cycles`]). So a
