@@ -190,11 +190,9 @@ impl LawSpec for LatchingFrictionSpec {
         setup.into_engine(LatchingFriction::new(k1, e, kt, mu))
     }
 
-    /// The normal restitution: kinetic theory for smooth spheres at this `e`
-    /// shows how far friction moves the flow from it.
-    fn restitution(&self) -> Option<f64> {
-        Some(self.e)
-    }
+    // No `restitution`: the kinetic theory the run's table compares with,
+    // Lun et al. (1984), is for smooth spheres (rough spheres: Lun 1991, not
+    // built in).
 }
 
 #[cfg(test)]
