@@ -286,7 +286,8 @@ impl<L: ContactLaw> Engine<L> {
         tally: bool,
         stop_after: &(dyn Fn(Moved, f64) -> bool + Sync),
     ) -> usize {
-        // Particles set from outside (`world_mut`) may have come without.
+        // Particles set from outside (`world_mut`, a restored state) may
+        // have come without.
         self.world.particles.keep_spins(L::SPINS);
         let (mut done, mut kick) = (0, first_kick);
         while done < steps {
@@ -581,7 +582,6 @@ impl<L: ContactLaw> Simulation for Engine<L> {
             ));
         }
         self.world = s.world;
-        self.world.particles.keep_spins(L::SPINS);
         self.list = s.list;
         self.list.index_owners();
         self.history = s.history;
