@@ -115,14 +115,24 @@ PY="$WORK/bench_helpers.py"
 cat > "$PY" <<'PYEOF'
 import json, math, re, resource, statistics, subprocess, sys, time
 
+def cpu_times():
+    """The machine's CPU times from /proc/stat: all of them, and those the host stole
+    (a virtual CPU ready to run while the hypervisor ran something else)."""
+    v = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+    return sum(v[:8]), v[7]  # user nice system idle iowait irq softirq steal
+
 def timed(argv_file, rss_file, cmd):
-    """Run cmd, write its wall time and the largest max-RSS of any of its processes."""
+    """Run cmd, write its largest max-RSS of any of its processes, its wall time and
+    the fraction of all CPU time the host stole meanwhile."""
+    total0, steal0 = cpu_times()
     t0 = time.perf_counter()
     rc = subprocess.call(cmd)
     wall = time.perf_counter() - t0
+    total1, steal1 = cpu_times()
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024  # kB on Linux
+    steal = (steal1 - steal0) / max(1, total1 - total0)
     with open(rss_file, "w") as f:
-        f.write(f"{rss} {wall:.3f}\n")
+        f.write(f"{rss} {wall:.3f} {steal:.5f}\n")
     return rc
 
 def lammps(screen):
@@ -196,8 +206,12 @@ def summarise(runs_csv, results_csv, note, cores_csv=""):
             keys.append(k)
     def med(code, k, field):
         vals = [float(r[field]) for r in rows if r["code"] == code and
-                (int(r["n"]), float(r["nu"]), int(r["threads"])) == k and r[field] not in ("", "nan")]
+                (int(r["n"]), float(r["nu"]), int(r["threads"])) == k and r.get(field) not in (None, "", "nan")]
         vals = [v for v in vals if not math.isnan(v)]
+        return statistics.median(vals) if vals else float("nan")
+    def stolen(k):
+        vals = [float(r["host_steal"]) for r in rows if (int(r["n"]), float(r["nu"]), int(r["threads"])) == k
+                and r.get("host_steal") not in (None, "", "nan")]
         return statistics.median(vals) if vals else float("nan")
     def first(code, k, field):
         for r in rows:
@@ -207,7 +221,7 @@ def summarise(runs_csv, results_csv, note, cores_csv=""):
     cols = ["n", "nu", "threads", "lammps_mode", "lammps_skin", "reps", "lammps_psps", "shearcell_psps", "ratio",
             "lammps_rss_bytes_per_particle", "shearcell_rss_bytes_per_particle",
             "lammps_own_estimate_bytes_per_particle", "lammps_cpu_pct", "lammps_steps", "shearcell_steps",
-            "lammps_speedup", "shearcell_speedup", "cores_allow_balanced", "cores_allow_even"]
+            "lammps_speedup", "shearcell_speedup", "cores_allow_balanced", "cores_allow_even", "host_steal_pct"]
     out = []
     for k in keys:
         n, nu, th = k
@@ -223,7 +237,8 @@ def summarise(runs_csv, results_csv, note, cores_csv=""):
                     "lammps_own_estimate_bytes_per_particle": le / n,
                     "lammps_cpu_pct": med("lammps", k, "cpu_pct"),
                     "lammps_steps": first("lammps", k, "steps"), "shearcell_steps": first("shearcell", k, "steps"),
-                    "cores_allow_balanced": allowed(k, "balanced"), "cores_allow_even": allowed(k, "even")})
+                    "cores_allow_balanced": allowed(k, "balanced"), "cores_allow_even": allowed(k, "even"),
+                    "host_steal_pct": 100 * stolen(k)})
     # Each code's speed-up over its own one-thread rate at the same (N, nu): the ratio of the medians.
     one = {(r["n"], r["nu"]): r for r in out if r["threads"] == 1}
     for r in out:
@@ -240,24 +255,27 @@ def summarise(runs_csv, results_csv, note, cores_csv=""):
         return "-".rjust(int(fmt.split(".")[0])) if x != x else format(x, fmt)
     print(f"{'N':>6} {'nu':>4} {'thr':>3} {'LAMMPS p-steps/s':>16} {'shearcell p-steps/s':>19} "
           f"{'ratio':>6} {'LAMMPS B/particle':>17} {'shearcell B/particle':>20} {'LAMMPS CPU%':>11} "
-          f"{'LAMMPS x1thr':>12} {'shearcell x1thr':>15} {'cores allow':>11}")
+          f"{'LAMMPS x1thr':>12} {'shearcell x1thr':>15} {'cores allow':>11} {'steal %':>7}")
     for r in out:
         print(f"{r['n']:>6} {r['nu']:>4} {r['threads']:>3} {g(r['lammps_psps'], '16.3e')} "
               f"{g(r['shearcell_psps'], '19.3e')} {g(r['ratio'], '6.2f')} "
               f"{g(r['lammps_rss_bytes_per_particle'], '17.0f')} {g(r['shearcell_rss_bytes_per_particle'], '20.0f')} "
               f"{g(r['lammps_cpu_pct'], '11.1f')} {g(r['lammps_speedup'], '12.2f')} "
-              f"{g(r['shearcell_speedup'], '15.2f')} {g(r['cores_allow_balanced'], '11.2f')}")
+              f"{g(r['shearcell_speedup'], '15.2f')} {g(r['cores_allow_balanced'], '11.2f')} "
+              f"{g(r['host_steal_pct'], '7.2f')}")
     print("(B/particle = peak RSS of the whole process(es) / N; LAMMPS with T MPI ranks: T x the largest rank's RSS;")
     print(" x1thr = each code's rate over its own one-thread rate at the same N and nu, ratio of the medians;")
     print(" cores allow = median over the reps of `shearcell bench --cores` run right after each T-thread shearcell")
-    print(" run: the speed-up the cores' speeds allowed the kick-drift then, with shares matched to them; see README.md)")
+    print(" run: the speed-up the cores' speeds allowed the kick-drift then, with shares matched to them;")
+    print(" steal % = median over both codes' runs of the share of all CPU time the host stole during each")
+    print(" run (/proc/stat), on all CPUs together; see README.md)")
     if note:
         print(note)
 
 def cpu_idle(interval=1.0):
     def snap():
         v = [int(x) for x in open("/proc/stat").readline().split()[1:]]
-        return v[3] + v[4], sum(v)  # idle + iowait, total
+        return v[3] + v[4], sum(v[:8])  # idle + iowait, total
     i0, t0 = snap()
     time.sleep(interval)
     i1, t1 = snap()
@@ -337,7 +355,7 @@ kv() { # key from a "k=v k=v" line
 }
 
 RUNS="$OUT/runs.csv"
-echo "code,n,nu,threads,rep,mode,skin,steps,seconds,psps,rss_total_bytes,own_mem_bytes,cpu_pct,neighs_per_atom,builds,lost,pxy,t_neighbour,t_forces,t_integration,t_comm,t_other" > "$RUNS"
+echo "code,n,nu,threads,rep,mode,skin,steps,seconds,psps,rss_total_bytes,own_mem_bytes,cpu_pct,neighs_per_atom,builds,lost,pxy,t_neighbour,t_forces,t_integration,t_comm,t_other,host_steal" > "$RUNS"
 
 run_lammps() { # n_cells nu threads rep -> appends to runs.csv
     local nc="$1" nu="$2" th="$3" rep="$4" n=$(( $1 * $1 * $1 ))
@@ -359,13 +377,13 @@ run_lammps() { # n_cells nu threads rep -> appends to runs.csv
         -var mode load -var rst "$WORK/warm_${n}_${nu}_${WARMUP}_${SEED}.restart") \
         || { log "LAMMPS failed (N=$n nu=$nu threads=$th): see $screen"; tail -5 "$screen" >&2; return 0; }
     info="$(python3 "$PY" lammps "$screen")"
-    read -r rss wall < "$rssf"
+    read -r rss wall steal < "$rssf"
     local procs; procs="$(kv "$info" procs)"
     # with MPI every rank holds a copy of the program: count all ranks
     local rss_total own
     if [ "$mode" = mpi ]; then rss_total=$(( rss * procs )); else rss_total=$rss; fi
     own="$(python3 -c "print(round(float('$(kv "$info" mem_mb_avg)')*$procs*1048576))")"
-    echo "lammps,$n,$nu,$th,$rep,$mode,$(skin_for "$n"),$(kv "$info" steps),$(kv "$info" seconds),$(kv "$info" psps),$rss_total,$own,$(kv "$info" cpu_pct),$(kv "$info" neighs_per_atom),$(kv "$info" builds),$(kv "$info" lost),$(kv "$info" pxy),$(kv "$info" t_neigh),$(kv "$info" t_pair),$(kv "$info" t_modify),$(kv "$info" t_comm),$(kv "$info" t_other)" >> "$RUNS"
+    echo "lammps,$n,$nu,$th,$rep,$mode,$(skin_for "$n"),$(kv "$info" steps),$(kv "$info" seconds),$(kv "$info" psps),$rss_total,$own,$(kv "$info" cpu_pct),$(kv "$info" neighs_per_atom),$(kv "$info" builds),$(kv "$info" lost),$(kv "$info" pxy),$(kv "$info" t_neigh),$(kv "$info" t_pair),$(kv "$info" t_modify),$(kv "$info" t_comm),$(kv "$info" t_other),$steal" >> "$RUNS"
     log "LAMMPS    N=$n nu=$nu threads=$th ($mode, skin $(skin_for "$n")) rep=$rep: $(kv "$info" psps) particle-steps/s, CPU $(kv "$info" cpu_pct)%, lost=$(kv "$info" lost), pxy=$(kv "$info" pxy)"
     if [ "$(kv "$info" dangerous)" != 0 ]; then log "  WARNING: $(kv "$info" dangerous) dangerous neighbour builds"; fi
 }
@@ -380,10 +398,10 @@ run_shearcell() { # n nu threads rep
         return 0
     fi
     info="$(python3 "$PY" shearcell "$json" "$n" "$nu" "$th")"
-    read -r rss wall < "$rssf"
+    read -r rss wall steal < "$rssf"
     local peak; peak="$(kv "$info" peak_rss_bytes)"
     [ -z "$peak" ] || [ "$peak" = nan ] && peak="$rss"
-    echo "shearcell,$n,$nu,$th,$rep,threads,,$(kv "$info" steps),,$(kv "$info" psps),$peak,,,,,,,$(kv "$info" t_neighbour),$(kv "$info" t_forces),$(kv "$info" t_integration),,$(kv "$info" t_observers)" >> "$RUNS"
+    echo "shearcell,$n,$nu,$th,$rep,threads,,$(kv "$info" steps),,$(kv "$info" psps),$peak,,,,,,,$(kv "$info" t_neighbour),$(kv "$info" t_forces),$(kv "$info" t_integration),,$(kv "$info" t_observers),$steal" >> "$RUNS"
     log "shearcell N=$n nu=$nu threads=$th rep=$rep: $(kv "$info" psps) particle-steps/s"
     if [ "$th" -gt 1 ]; then probe_cores "$n" "$nu" "$th" "$rep"; fi
 }
@@ -467,10 +485,14 @@ if [ "$HAVE_SC" = 1 ] && [ "$PAIRED_ROUNDS" -gt 0 ]; then
         echo "shearcell, one thread against T threads in turns ($PAIRED_ROUNDS rounds per row):"
         settle
         json="$WORK/paired.json"
-        if "$SHEARCELL" bench --paired --rounds "$PAIRED_ROUNDS" --n "$(commas "${paired_sizes[@]}")" \
-                --nu "$(commas "${paired_nus[@]}")" --threads "$(commas "${paired_threads[@]}")" \
-                "${SC_EXTRA[@]}" --json "$json" 2> "$WORK/paired.err"; then
+        if python3 "$PY" timed "$WORK/paired.rss" "$SHEARCELL" bench --paired --rounds "$PAIRED_ROUNDS" \
+                --n "$(commas "${paired_sizes[@]}")" --nu "$(commas "${paired_nus[@]}")" \
+                --threads "$(commas "${paired_threads[@]}")" "${SC_EXTRA[@]}" --json "$json" \
+                2> "$WORK/paired.err"; then
             python3 "$PY" paired "$json" "$OUT/paired.csv"
+            read -r _ _ steal < "$WORK/paired.rss"
+            pct="$(python3 -c 'import sys; print(f"{100 * float(sys.argv[1]):.2f}")' "$steal")"
+            echo "the host stole $pct % of all CPU time during these rounds (/proc/stat)"
             echo "paired: $OUT/paired.csv"
         else
             log "shearcell bench --paired failed: see $WORK/paired.err"
