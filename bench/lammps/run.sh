@@ -117,20 +117,28 @@ import json, math, re, resource, statistics, subprocess, sys, time
 
 def cpu_times():
     """The machine's CPU times from /proc/stat: all of them, and those the host stole
-    (a virtual CPU ready to run while the hypervisor ran something else)."""
-    v = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+    (a virtual CPU ready to run while the hypervisor ran something else); None where
+    there is no /proc/stat."""
+    try:
+        v = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
     return sum(v[:8]), v[7]  # user nice system idle iowait irq softirq steal
 
 def timed(argv_file, rss_file, cmd):
     """Run cmd, write its largest max-RSS of any of its processes, its wall time and
     the fraction of all CPU time the host stole meanwhile."""
-    total0, steal0 = cpu_times()
+    before = cpu_times()
     t0 = time.perf_counter()
     rc = subprocess.call(cmd)
     wall = time.perf_counter() - t0
-    total1, steal1 = cpu_times()
+    after = cpu_times()
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024  # kB on Linux
-    steal = (steal1 - steal0) / max(1, total1 - total0)
+    # The counters tick 100 times a second per CPU: below half a second of them the
+    # share is mostly rounding, and left out.
+    steal = float("nan")
+    if before and after and after[0] - before[0] >= 100:
+        steal = (after[1] - before[1]) / (after[0] - before[0])
     with open(rss_file, "w") as f:
         f.write(f"{rss} {wall:.3f} {steal:.5f}\n")
     return rc
