@@ -115,15 +115,19 @@ PY="$WORK/bench_helpers.py"
 cat > "$PY" <<'PYEOF'
 import json, math, re, resource, statistics, subprocess, sys, time
 
-def cpu_times():
-    """The machine's CPU times from /proc/stat: all of them, and those the host stole
-    (a virtual CPU ready to run while the hypervisor ran something else); None where
-    there is no /proc/stat."""
+def proc_stat():
+    """The machine's CPU times from /proc/stat, in ticks: user nice system idle iowait
+    irq softirq steal (steal: a virtual CPU ready to run while the hypervisor ran
+    something else); None where there is no /proc/stat."""
     try:
-        v = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+        return [int(x) for x in open("/proc/stat").readline().split()[1:9]]
     except (OSError, ValueError):
         return None
-    return sum(v[:8]), v[7]  # user nice system idle iowait irq softirq steal
+
+def cpu_times():
+    """All CPU ticks so far, and those the host stole (None: see proc_stat)."""
+    v = proc_stat()
+    return (sum(v), v[7]) if v else None
 
 def timed(argv_file, rss_file, cmd):
     """Run cmd, write its largest max-RSS of any of its processes, its wall time and
@@ -282,8 +286,8 @@ def summarise(runs_csv, results_csv, note, cores_csv=""):
 
 def cpu_idle(interval=1.0):
     def snap():
-        v = [int(x) for x in open("/proc/stat").readline().split()[1:]]
-        return v[3] + v[4], sum(v[:8])  # idle + iowait, total
+        v = proc_stat()
+        return v[3] + v[4], sum(v)  # idle + iowait, total
     i0, t0 = snap()
     time.sleep(interval)
     i1, t1 = snap()
