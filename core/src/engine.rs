@@ -301,8 +301,7 @@ impl<L: ContactLaw> Engine<L> {
             &self.law,
             &mut w.particles,
             &w.cell,
-            &self.list,
-            &mut self.history,
+            (&mut self.list.inner, &mut self.history),
             self.dt,
             (&mut self.scratch, &mut self.team),
         )
@@ -326,10 +325,12 @@ impl<L: ContactLaw> Engine<L> {
         while done < steps {
             let stepped = self.fused_job(steps - done, kick, tally, stop_after);
             done += stepped.steps;
-            let mut clock = Stopwatch(stepped.phases.2);
+            let (job, last) = stepped.phases;
+            let mut clock = Stopwatch(last);
             let mut phases = self.profile.unwrap_or_default();
-            phases.integration += stepped.phases.0;
-            phases.forces += stepped.phases.1;
+            phases.integration += job.integration;
+            phases.neighbour += job.neighbour;
+            phases.forces += job.forces;
             if stepped.stale {
                 // The step's pair loop, after a rebuild of the list.
                 self.rebuild_lists();
@@ -360,7 +361,8 @@ impl<L: ContactLaw> Engine<L> {
     }
 
     /// One job of [`fused_steps`](Self::fused_steps): the steps up to one
-    /// whose drift makes the inner list stale, or one to stop after. Keeps
+    /// whose drift makes the outer list stale (or the inner one, when its
+    /// rows are not in the outer one's spans), or one to stop after. Keeps
     /// the world's and the neighbour list's bookkeeping.
     fn fused_job(
         &mut self,
@@ -376,6 +378,7 @@ impl<L: ContactLaw> Engine<L> {
         };
         let fresh = std::mem::take(&mut self.list.fresh);
         let mut displacement = std::mem::take(&mut self.list.displacement);
+        let mut rows = std::mem::take(&mut self.list.inner);
         let w = &mut self.world;
         let (list, shear_rate) = (&self.list, w.cell.shear_rate);
         let plan = fused::Plan {
@@ -392,13 +395,21 @@ impl<L: ContactLaw> Engine<L> {
         let stepped = pass(
             &self.law,
             &mut w.particles,
-            (list, &mut displacement),
+            (list, &mut rows, &mut displacement),
             &mut self.history,
             &plan,
             (&mut self.scratch, &mut self.team),
         );
         self.list.displacement = displacement;
-        self.list.largest_displacement_sq = stepped.moved.displacement_sq;
+        self.list.inner = rows;
+        let built = stepped.built;
+        self.list.inner_builds += built.builds;
+        self.list.outer_drift = built.outer_drift;
+        self.list.fresh = built.fresh;
+        self.list.largest_displacement_sq = match built.fresh {
+            true => 0.0,
+            false => stepped.moved.displacement_sq,
+        };
         (w.cell, self.list.age) = stepped.end.clone();
         self.largest_step_sq = stepped.moved.step_sq;
         for _ in 0..stepped.steps {
@@ -620,7 +631,7 @@ impl<L: ContactLaw> Simulation for Engine<L> {
         let s: EngineState<L::History> =
             serde_json::from_value(state).map_err(|e| e.to_string())?;
         if s.world.particles.len() != self.world.particles.len()
-            || s.history.len() != s.list.pairs()
+            || s.history.len() != s.list.slots()
         {
             return Err("the checkpoint does not match this scene".into());
         }
@@ -823,7 +834,7 @@ mod tests {
             kept.push(e.save_state());
             assert_eq!(e.good_state().as_ref(), kept.last(), "round {round}");
             let good = e.good.as_ref().expect("kept");
-            pairs.push(good.list.partner.len());
+            pairs.push(good.list.pairs());
             buffers.push(good.world.particles.position.as_ptr());
         }
         // The lists were rebuilt in between and changed length, the states
@@ -948,8 +959,10 @@ mod tests {
         }
     }
 
-    /// Everything a step changes, as bits.
-    fn state_bits(e: &Engine<Spring>) -> (Vec<[u64; 9]>, [u64; 4], u64) {
+    /// Everything a step changes, as bits: the particles, the sums, and each
+    /// inner row's partners with their histories.
+    #[allow(clippy::type_complexity)]
+    fn state_bits(e: &Engine<Spring>) -> (Vec<[u64; 9]>, [u64; 4], u64, Vec<(u32, u64)>) {
         let p = &e.world.particles;
         let bits = |v: DVec3| v.to_array().map(f64::to_bits);
         let rows = (0..p.len())
@@ -962,29 +975,42 @@ mod tests {
             .collect();
         let w = &e.world;
         let totals = [w.time, w.dissipated, w.cell.offset, e.last.dissipated].map(f64::to_bits);
-        (rows, totals, w.collisions)
+        let inner = &e.list.inner;
+        let pairs = (0..p.len())
+            .flat_map(|i| inner.start[i] as usize..inner.end[i] as usize)
+            .map(|k| (inner.partner[k], e.history[k].to_bits()))
+            .collect();
+        (rows, totals, w.collisions, pairs)
     }
 
     #[test]
     fn a_stretch_of_fused_steps_gives_the_bits_of_steps_taken_one_by_one() {
         // Many steps in one call on a team, against one call per step on the
-        // caller alone; the inner list goes stale many times on the way (each
-        // ending a job and rebuilt in between). Thirteen members for eight
-        // chunks leave some with none.
+        // caller alone, and against one call per step whose inner builds are
+        // left to the caller between jobs (`in_spans` cleared before each);
+        // the inner list goes stale many times on the way (the team's
+        // members rebuilding their chunks' rows inside the job). Thirteen
+        // members for eight chunks leave some with none.
         for (members, steps) in [(3, 300), (13, 30)] {
             let mut fused = dense_sheared_large(members);
             let mut single = dense_sheared_large(1);
+            let mut between = dense_sheared_large(1);
             let guard = StepGuard::default();
             let builds = fused.list.inner_builds;
             assert_eq!(fused.steps_unobserved(steps, &guard), steps);
             for _ in 0..steps {
                 assert_eq!(single.steps_unobserved(1, &guard), 1);
+                between.list.in_spans = false;
+                assert_eq!(between.steps_unobserved(1, &guard), 1);
             }
             assert!(fused.list.inner_builds > builds + steps / 30, "{members}");
             assert_eq!(fused.world.step, single.world.step);
             assert_eq!(fused.list.inner_builds, single.list.inner_builds);
+            assert_eq!(fused.list.inner_builds, between.list.inner_builds);
+            assert_eq!(fused.list.outer_drift, between.list.outer_drift);
             let differ = format!("{members} members: the runs differ");
             assert!(state_bits(&fused) == state_bits(&single), "{differ}");
+            assert!(state_bits(&fused) == state_bits(&between), "{differ}");
             // And a full step after each, synchronising the velocities.
             fused.step(true);
             single.step(true);

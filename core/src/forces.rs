@@ -6,7 +6,7 @@
 
 use crate::cell::LeesEdwardsCell;
 use crate::law::{ContactLaw, PairState};
-use crate::neighbour::VerletList;
+use crate::neighbour::{InnerRows, RowsMut, VerletList};
 use crate::particles::Particles;
 use crate::team::{Cycle, Next, Team, lock};
 use glam::{DMat3, DVec3};
@@ -134,7 +134,6 @@ struct Inputs<'a, L> {
     law: &'a L,
     mass: &'a [f64],
     radius: &'a [f64],
-    list: &'a VerletList,
     dt: f64,
 }
 
@@ -144,13 +143,12 @@ pub fn accumulate<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
     cell: &LeesEdwardsCell,
-    list: &VerletList,
-    history: &mut [L::History],
+    (rows, history): (&mut InnerRows, &mut [L::History]),
     dt: f64,
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> PairTotals {
     let (moving, columns) = Columns::split(particles);
-    let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
+    let pass = ForcePass::<L, TALLY>::new(law, columns, (rows, history), dt, team);
     let [position, velocity, spin] = moving;
     let records = scratch.records(pass.chunk_count());
     if L::SPINS {
@@ -249,13 +247,17 @@ impl<'a> Columns<'a> {
     }
 }
 
-/// A member's own rows of the forces (and torques) and its rows' pair history.
+/// A member's own rows of the forces (and torques), of the inner list, and
+/// its rows' pair history.
 pub struct Own<'a, H> {
     /// Forces on the member's particles.
     pub force: &'a mut [DVec3],
     /// Torques on the member's particles (empty without spins).
     pub torque: &'a mut [DVec3],
-    history: &'a mut [H],
+    /// The member's rows of the inner list.
+    pub rows: RowsMut<'a>,
+    /// The histories of their slots.
+    pub history: &'a mut [H],
 }
 
 /// The pair loop over a team, once or once per step of a fused run.
@@ -282,12 +284,12 @@ pub struct ForcePass<'a, L: ContactLaw, const TALLY: bool> {
 }
 
 impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
-    /// Lend out the forces and the history, member by member.
+    /// Lend out the forces, the inner list's rows and their histories,
+    /// member by member.
     pub fn new(
         law: &'a L,
         columns: Columns<'a>,
-        list: &'a VerletList,
-        history: &'a mut [L::History],
+        (list, history): (&'a mut InnerRows, &'a mut [L::History]),
         dt: f64,
         team: &Team,
     ) -> Self {
@@ -296,20 +298,28 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
         let blocks: Vec<_> = (0..team.members())
             .map(|rank| team.chunks_of(rank, n, len))
             .collect();
+        let bounds: Vec<_> = blocks
+            .iter()
+            .map(|b| list.first_slot(rows_of(b.clone(), n, len).start))
+            .chain([list.partner.len()])
+            .collect();
         let (mut force, mut torque, mut history) = (columns.force, columns.torque, history);
+        let mut rest = list.lend();
         let own = blocks
             .iter()
-            .map(|b| {
+            .zip(bounds.windows(2))
+            .map(|(b, slots)| {
                 let rows = rows_of(b.clone(), n, len);
-                let pairs = (list.start[rows.end] - list.start[rows.start]) as usize;
+                let slots = slots[1] - slots[0];
                 let (f, f_rest) = std::mem::take(&mut force).split_at_mut(rows.len());
                 let spun = if torque.is_empty() { 0 } else { rows.len() };
                 let (t, t_rest) = std::mem::take(&mut torque).split_at_mut(spun);
-                let (h, h_rest) = std::mem::take(&mut history).split_at_mut(pairs);
+                let (h, h_rest) = std::mem::take(&mut history).split_at_mut(slots);
                 (force, torque, history) = (f_rest, t_rest, h_rest);
                 Mutex::new(Own {
                     force: f,
                     torque: t,
+                    rows: rest.split_off_front(rows.len(), slots),
                     history: h,
                 })
             })
@@ -319,7 +329,6 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
                 law,
                 mass: columns.mass,
                 radius: columns.radius,
-                list,
                 dt,
             },
             own,
@@ -358,19 +367,18 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
     /// The pair loop over member `rank`'s rows in `cell`, at this motion,
     /// into the records of its chunks (`mine`).
     pub fn rows(&self, rank: usize, cell: &LeesEdwardsCell, at: Motion, mine: &mut [ChunkOut]) {
-        let start = &self.inputs.list.start;
         let first_row = self.rows_of(rank).start;
-        let first_pair = start[first_row];
         let mut own = self.own(rank);
         let Own {
             force,
             torque,
+            rows: list,
             history,
         } = &mut *own;
         debug_assert_eq!(mine.len(), self.blocks[rank].len(), "a record per chunk");
         for (c, out) in self.chunks(rank).zip(mine) {
             let rows = rows_of(c..c + 1, self.n, self.len);
-            let pairs = start[rows.start] - first_pair..start[rows.end] - first_pair;
+            let slots = list.slots_of(rows.clone());
             let local = rows.start - first_row..rows.end - first_row;
             let f = &mut force[local.clone()];
             let t = if L::SPINS {
@@ -378,9 +386,24 @@ impl<'a, L: ContactLaw, const TALLY: bool> ForcePass<'a, L, TALLY> {
             } else {
                 &mut []
             };
-            let h = &mut history[pairs.start as usize..pairs.end as usize];
-            out.totals = chunk::<L, TALLY>(&self.inputs, cell, at, rows.start, (f, t), h, out);
+            let pairs = (
+                &list.owner[slots.clone()],
+                &list.partner[slots.clone()],
+                &mut history[slots],
+            );
+            out.totals = chunk::<L, TALLY>(&self.inputs, cell, at, rows.start, (f, t), pairs, out);
             out.targets = targets(&out.spill);
+        }
+    }
+
+    /// Build member `rank`'s chunks' rows of the inner list again from the
+    /// outer list at these positions, in place
+    /// ([`VerletList::refilter_chunk`]).
+    pub fn refilter(&self, rank: usize, list: &VerletList, at: (&LeesEdwardsCell, &[DVec3])) {
+        let mut own = self.own(rank);
+        let Own { rows, history, .. } = &mut *own;
+        for c in self.chunks(rank) {
+            list.refilter_chunk(at, c, rows, history);
         }
     }
 
@@ -457,34 +480,32 @@ fn add_spills<'a>(
     }
 }
 
-/// One chunk of rows, starting at particle `base`; `force`, `torque` (empty
-/// without spins) and `history` are the chunk's own slices; the reactions on
-/// other chunks' particles go to `out`'s spill lists. The chunk's pairs are
-/// visited in one flat loop.
+/// One chunk of rows, starting at particle `base`: `force`, `torque` (empty
+/// without spins) are the chunk's own slices, `owners` and `partners` its pairs and `history`
+/// theirs; the reactions on other chunks' particles go to `out`'s spill
+/// lists. The chunk's pairs are visited in one flat loop.
 fn chunk<L: ContactLaw, const TALLY: bool>(
     inp: &Inputs<'_, L>,
     cell: &LeesEdwardsCell,
     at: Motion,
     base: usize,
     (force, torque): (&mut [DVec3], &mut [DVec3]),
-    history: &mut [L::History],
+    (owners, partners, history): (&[u32], &[u32], &mut [L::History]),
     out: &mut ChunkOut,
 ) -> PairTotals {
     let (position, velocity, spin) = (at.position, at.velocity, at.spin);
     let (mass, radius) = (inp.mass, inp.radius);
-    let (law, list) = (inp.law, inp.list);
+    let law = inp.law;
     force.fill(DVec3::ZERO);
     torque.fill(DVec3::ZERO);
     let (spill, torque_spill) = (&mut out.spill, &mut out.torque_spill);
     spill.clear();
     torque_spill.clear();
     let end = base + force.len();
-    let pairs = list.start[base] as usize..list.start[end] as usize;
     let mut totals = PairTotals::default();
     let jump = cell.image_velocity();
     let images = cell.images();
-    let owners = list.owner[pairs.clone()].iter();
-    for ((&i, &j), h) in owners.zip(&list.partner[pairs]).zip(history) {
+    for ((&i, &j), h) in owners.iter().zip(partners).zip(history) {
         let (i, j) = (i as usize, j as usize);
         let sum_radii = radius[i] + radius[j];
         let range = law.range(sum_radii);

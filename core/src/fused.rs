@@ -7,9 +7,12 @@
 //! that, it adds the reactions spilled onto its particles and goes on to the
 //! next step's kick, with no barrier in between ([`Team::run_cycles`]). So a
 //! stretch of steps nobody observes is one job: the helpers are handed work
-//! once, and the caller has nothing to do alone between the steps. The job
-//! ends early after a drift that made the inner neighbour list stale (the
-//! caller rebuilds the list and runs that step's pair loop alone,
+//! once, and the caller has nothing to do alone between the steps. After a
+//! drift that made the inner neighbour list stale, each member builds its
+//! own chunks' inner rows again from the outer list, in place
+//! ([`VerletList::refilter_chunk`]), and goes on to the pair loop. The job
+//! ends early after a drift that made the outer list stale too (the caller
+//! rebuilds both lists from the grid and runs that step's pair loop,
 //! [`forces::accumulate`](crate::forces::accumulate)), and after a step that
 //! a run-time guard stops at.
 //!
@@ -20,10 +23,11 @@
 //! threads.
 
 use crate::cell::LeesEdwardsCell;
+use crate::engine::PhaseSeconds;
 use crate::forces::{ChunkOut, Columns, ForcePass, Motion, PairScratch, PairTotals, totals};
 use crate::integrate::{self, Moved};
 use crate::law::ContactLaw;
-use crate::neighbour::VerletList;
+use crate::neighbour::{InnerRows, VerletList};
 use crate::particles::Particles;
 use crate::team::{Cycle, Next, Team, lock};
 use glam::DVec3;
@@ -48,7 +52,10 @@ pub struct Plan<'a> {
     /// (see [`VerletList::fresh`]).
     pub fresh: bool,
     /// Whether a drift of these largest movements leaves the inner list
-    /// stale at this age: the step's pair loop is then left to the caller.
+    /// stale at this age. The members then build its rows again, each its
+    /// own chunks', if the list is [`in_spans`](VerletList::in_spans) and
+    /// the outer list still serves; otherwise the step's pair loop is left
+    /// to the caller.
     pub stale: &'a (dyn Fn(Moved, f64) -> bool + Sync),
     /// Whether the run stops after a step with these largest movements and
     /// this largest overlap (of one member's pairs: any member's counts).
@@ -62,13 +69,15 @@ pub struct Plan<'a> {
 pub struct Stepped {
     /// Steps done, pair loop and all.
     pub steps: usize,
-    /// The drift of one more step made the inner list stale; its pair loop
-    /// did not run.
+    /// The drift of one more step made the inner list stale and the outer
+    /// one with it (or the list was not in spans); its pair loop did not run.
     pub stale: bool,
-    /// The cell and the list's age after the last drift.
+    /// The cell and the list's age after the last drift (or inner build).
     pub end: (LeesEdwardsCell, f64),
     /// Largest movements of the last drift.
     pub moved: Moved,
+    /// The inner builds in the job, and the list's bookkeeping after them.
+    pub built: Built,
     /// The pair sums of the last step done.
     pub pairs: PairTotals,
     /// Energy dissipated, with the steps done added in turn.
@@ -78,42 +87,59 @@ pub struct Stepped {
     /// The largest approach speed of those contacts.
     pub fastest_impact: f64,
     /// If timed: seconds of the caller to the ends of its drifts
-    /// (integration) and from there to the ends of its steps (forces), and
-    /// the instant of its last drift's or step's end.
-    pub phases: (f64, f64, Option<Instant>),
+    /// (integration), in its inner builds (neighbour) and from there to the
+    /// ends of its steps (forces), and the instant of the last of these.
+    pub phases: (PhaseSeconds, Option<Instant>),
 }
 
-/// Where a member is in the steps: its copy of the cell and the list's age.
+/// The inner builds of a job.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Built {
+    /// How many.
+    pub builds: u64,
+    /// The outer list's drift after them (see
+    /// [`VerletList::outer_drift_after`]).
+    pub outer_drift: f64,
+    /// Whether the job ended with one: the displacements count as zero.
+    pub fresh: bool,
+}
+
+/// Where a member is in the steps: its copy of the cell and the list's age
+/// and inner builds.
 #[derive(Clone)]
 struct Clock {
     cell: LeesEdwardsCell,
     age: f64,
+    built: Built,
 }
 
 /// Up to `plan.steps` steps: kick and drift (as [`integrate::kick_drift_rows`]),
-/// then, unless that left the list stale, zero the forces and add every listed
+/// then, if that left the list stale, build the inner rows again (as
+/// [`VerletList::rebuild_inner`]) when the outer list still serves, and
+/// then, unless the list was left stale, zero the forces and add every listed
 /// pair's force (as [`forces::accumulate`](crate::forces::accumulate)).
 ///
-/// `displacement` is the list's peculiar-displacement column, lent out here
-/// because the pair loop reads the rest of the list.
+/// `rows`, the inner list's rows, and `displacement`, the list's
+/// peculiar-displacement column, are lent out here: the members write them,
+/// and read the rest of the list.
 pub fn kick_drift_forces<L: ContactLaw, const TALLY: bool>(
     law: &L,
     particles: &mut Particles,
-    (list, displacement): (&VerletList, &mut [DVec3]),
+    (list, rows, displacement): (&VerletList, &mut InnerRows, &mut [DVec3]),
     history: &mut [L::History],
     plan: &Plan<'_>,
     (scratch, team): (&mut PairScratch, &mut Team),
 ) -> Stepped {
     let ([position, velocity, spin], columns) = Columns::split(particles);
     let (mass, radius, dt) = (columns.mass, columns.radius, plan.dt);
-    let pass = ForcePass::<L, TALLY>::new(law, columns, list, history, dt, team);
+    let pass = ForcePass::<L, TALLY>::new(law, columns, (rows, history), dt, team);
     let moving = Moving { mass, radius };
     if L::SPINS {
         let lent = [position, velocity, displacement, spin];
-        rounds(&pass, moving, lent, plan, (scratch, team))
+        rounds(&pass, list, moving, lent, plan, (scratch, team))
     } else {
         let lent = [position, velocity, displacement];
-        rounds(&pass, moving, lent, plan, (scratch, team))
+        rounds(&pass, list, moving, lent, plan, (scratch, team))
     }
 }
 
@@ -128,6 +154,7 @@ struct Moving<'a> {
 /// velocities, the list's displacements and (for a law that spins) spins.
 fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
     pass: &ForcePass<'_, L, TALLY>,
+    list: &VerletList,
     Moving { mass, radius }: Moving<'_>,
     lent: [&mut [DVec3]; K],
     plan: &Plan<'_>,
@@ -138,6 +165,11 @@ fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
     let start = Clock {
         cell: plan.start.0.clone(),
         age: plan.start.1,
+        built: Built {
+            builds: 0,
+            outer_drift: list.outer_drift,
+            fresh: plan.fresh,
+        },
     };
     let clocks: Vec<_> = (0..members).map(|_| Mutex::new(start.clone())).collect();
     let moved: Vec<_> = (0..members).map(|_| Mutex::new(Moved::default())).collect();
@@ -148,35 +180,36 @@ fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
         stale: false,
         end: (start.cell.clone(), start.age),
         moved: Moved::default(),
+        built: start.built,
         pairs: PairTotals::default(),
         dissipated: plan.dissipated,
         new_contacts: 0,
         fastest_impact: 0.0,
-        phases: (0.0, 0.0, plan.timed.then(Instant::now)),
+        phases: (PhaseSeconds::default(), plan.timed.then(Instant::now)),
     });
-    let lap = |phase: fn(&mut Stepped) -> &mut f64| {
+    let lap = |phase: fn(&mut PhaseSeconds) -> &mut f64| {
         let mut s = lock(&stepped);
-        if let Some(last) = s.phases.2 {
+        if let Some(last) = s.phases.1 {
             let now = Instant::now();
-            *phase(&mut s) += now.saturating_duration_since(last).as_secs_f64();
-            s.phases.2 = Some(now);
+            *phase(&mut s.phases.0) += now.saturating_duration_since(last).as_secs_f64();
+            s.phases.1 = Some(now);
         }
     };
     let own = |rank: usize, c: usize, columns: [&mut [DVec3]; K]| {
         let mut columns = columns.into_iter();
         let mut next = || columns.next().unwrap_or_default();
         let (r, v, d, w) = (next(), next(), next(), next());
-        let clock = {
+        let (clock, fresh) = {
             let mut clock = lock(&clocks[rank]);
             clock.cell.advance(dt);
             clock.age += dt;
-            clock.clone()
+            let fresh = std::mem::take(&mut clock.built.fresh);
+            (clock.clone(), fresh)
         };
         let kick = if c == 0 { plan.first_kick } else { dt };
         let first = pass.rows_of(rank).start;
         let own = pass.own(rank);
         let m = &mass[first..first + r.len()];
-        let fresh = plan.fresh && c == 0;
         *lock(&moved[rank]) =
             integrate::kick_drift_rows(r, v, (d, fresh), own.force, m, &clock.cell, kick, dt);
         if L::SPINS {
@@ -184,25 +217,46 @@ fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
             integrate::kick_spin_rows(w, own.torque, m, radius, kick);
         }
         if rank == 0 {
-            lap(|s| &mut s.phases.0);
+            lap(|p| &mut p.integration);
         }
     };
     let read = |rank: usize, _, lent: [&[DVec3]; K], mine: &mut [ChunkOut]| {
-        let clock = lock(&clocks[rank]).clone();
         let most = all_moved();
+        let mut clock = lock(&clocks[rank]).clone();
+        // Every member decides alike (the same movements, folded in rank
+        // order, the same age and outer drift): a member going on alone
+        // would run the pair loop over a stale list.
+        if (plan.stale)(most, clock.age) {
+            let (d2, shear_rate) = (most.displacement_sq, clock.cell.shear_rate);
+            let drift = list
+                .outer_drift_after(d2, clock.age, shear_rate, clock.built.outer_drift)
+                .filter(|_| list.in_spans);
+            let Some(outer_drift) = drift else {
+                if rank == 0 {
+                    let mut s = lock(&stepped);
+                    (s.stale, s.moved) = (true, most);
+                    s.end = (clock.cell.clone(), clock.age);
+                    s.built = clock.built;
+                }
+                return Next::Stop;
+            };
+            pass.refilter(rank, list, (&clock.cell, lent[0]));
+            clock.age = 0.0;
+            clock.built = Built {
+                builds: clock.built.builds + 1,
+                outer_drift,
+                fresh: true,
+            };
+            *lock(&clocks[rank]) = clock.clone();
+            if rank == 0 {
+                lap(|p| &mut p.neighbour);
+            }
+        }
         if rank == 0 {
             let mut s = lock(&stepped);
             s.moved = most;
             s.end = (clock.cell.clone(), clock.age);
-        }
-        // Every member decides alike (the same movements, folded in rank
-        // order, and the same age): a member going on alone would run the
-        // pair loop over a stale list.
-        if (plan.stale)(most, clock.age) {
-            if rank == 0 {
-                lock(&stepped).stale = true;
-            }
-            return Next::Stop;
+            s.built = clock.built;
         }
         pass.rows(rank, &clock.cell, Motion::lent::<L>(&lent), mine);
         let overlap = mine.iter().map(|d| d.max_overlap()).fold(0.0, f64::max);
@@ -223,7 +277,7 @@ fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
             s.new_contacts += pairs.new_contacts;
             s.fastest_impact = s.fastest_impact.max(pairs.fastest_impact);
             drop(s);
-            lap(|s| &mut s.phases.1);
+            lap(|p| &mut p.forces);
         }
     };
     team.run_cycles(

@@ -9,19 +9,22 @@
 //! per step, and its rebuilds cost one pass over the outer list, not a grid
 //! search. With `inner_skin = skin` there is one level.
 //!
-//! The list is half (each pair once, `i < j`) and stored as compressed rows:
-//! the partners of `i` are `partner[start[i]..start[i + 1]]`, in the order the
-//! grid search finds them. Per-pair contact history lives in a plain vector
-//! parallel to `partner` and is carried over on a rebuild by looking each new
-//! partner up in the old row (rows hold a handful of partners), so no hash map
-//! is touched on the hot path. Rows are built in fixed chunks of particles
-//! ([`chunk_len`]), spread over the team when it has helpers; the list does
-//! not depend on the number of threads.
+//! The list is half (each pair once, see [`holds`]) and stored as rows: the
+//! outer partners of `i` are `outer_partner[outer_start[i]..outer_start[i +
+//! 1]]`, in the order the grid search finds them, and the inner ones
+//! `partner[start[i]..end[i]]`, each chunk's inner rows in that chunk's span
+//! of the outer list ([`InnerRows`]). Per-pair contact history lives in a
+//! plain vector parallel to `partner` and is carried over on a rebuild by
+//! looking each new partner up in the old row (rows hold a handful of
+//! partners), so no hash map is touched on the hot path. Rows are built in
+//! fixed chunks of particles ([`chunk_len`]), spread over the team when it
+//! has helpers; the list does not depend on the number of threads.
 
 use crate::cell::LeesEdwardsCell;
 use crate::forces::chunk_len;
 use crate::team::Team;
 use glam::DVec3;
+use std::ops::Range;
 
 /// Why a neighbour list cannot be built for a cell.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -84,17 +87,9 @@ pub struct VerletList {
     pub skin: f64,
     /// Extra distance kept in the inner list (at most `skin`).
     pub inner_skin: f64,
-    /// Row starts of the inner list, length `n + 1`.
-    pub start: Vec<u32>,
-    /// Partners of each inner row (see [`holds`]): the pairs the pair loop
-    /// visits.
-    pub partner: Vec<u32>,
-    /// The `i` of each inner pair (row `i` repeated over its partners), so
-    /// that the pair loop runs over pairs in one flat loop, not a short loop
-    /// per row whose exit the processor cannot predict. Derived from `start`;
-    /// not saved (see [`index_owners`](Self::index_owners)).
-    #[serde(skip)]
-    pub owner: Vec<u32>,
+    /// The inner list's rows: the pairs the pair loop visits.
+    #[serde(flatten)]
+    pub inner: InnerRows,
     /// Row starts of the outer list.
     pub outer_start: Vec<u32>,
     /// Partners of each outer row.
@@ -124,15 +119,53 @@ pub struct VerletList {
     /// from outside, so both lists must be built anew.
     #[serde(default)]
     pub invalid: bool,
+    /// Whether each chunk's inner rows lie in that chunk's span of the
+    /// outer list ([`InnerRows`]): set by every inner build; not by a
+    /// renumbering, nor by a saved list read back.
+    #[serde(skip)]
+    pub in_spans: bool,
 }
+
+/// The rows of the inner list (see [`holds`]), in the slots of its
+/// `partner` and `owner` columns (and of the pair histories beside them).
+///
+/// Row `i` is `partner[start[i]..end[i]]`. An inner row is part of the
+/// outer row, so the rows of each chunk of particles ([`chunk_len`]) fit
+/// in the slots that chunk's outer rows fill: an inner build puts them
+/// there, one after the other from the first slot, and leaves the rest of
+/// the span unused. So a chunk's rows can be built again without moving
+/// any other chunk's: each member of the step job rebuilds its own chunks'
+/// rows, in place and alone ([`VerletList::refilter_chunk`]).
+#[derive(Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct InnerRows {
+    /// Where each row's partners begin, one per particle.
+    pub start: Vec<u32>,
+    /// Where each row's partners end (a list saved before rows had ends
+    /// has none; [`VerletList::index_owners`] fills them).
+    #[serde(default)]
+    pub end: Vec<u32>,
+    /// The partners, by slot.
+    pub partner: Vec<u32>,
+    /// The row of each slot's pair (row `i` over its partners), so that the
+    /// pair loop runs over a chunk's pairs in one flat loop, not a short
+    /// loop per row whose exit the processor cannot predict. Derived from
+    /// the rows; not saved (see [`VerletList::index_owners`]).
+    #[serde(skip)]
+    pub owner: Vec<u32>,
+}
+
+crate::refill::refilled_clone!(InnerRows {
+    start,
+    end,
+    partner,
+    owner,
+});
 
 crate::refill::refilled_clone!(VerletList {
     interaction_range,
     skin,
     inner_skin,
-    start,
-    partner,
-    owner,
+    inner,
     outer_start,
     outer_partner,
     displacement,
@@ -143,6 +176,7 @@ crate::refill::refilled_clone!(VerletList {
     builds,
     inner_builds,
     invalid,
+    in_spans,
 });
 
 impl VerletList {
@@ -169,22 +203,35 @@ impl VerletList {
 
     /// Number of pairs in the inner list.
     pub fn pairs(&self) -> usize {
-        self.partner.len()
+        let rows = self.inner.start.iter().zip(&self.inner.end);
+        rows.map(|(&s, &e)| (e - s) as usize).sum()
+    }
+
+    /// Slots of the inner list's columns, used or not: the length of the
+    /// pair histories beside them.
+    pub fn slots(&self) -> usize {
+        self.inner.partner.len()
     }
 
     /// Partners of particle `i`.
     pub fn partners(&self, i: usize) -> &[u32] {
-        &self.partner[self.start[i] as usize..self.start[i + 1] as usize]
+        self.inner.partners(i)
     }
 
-    /// Fill [`owner`](Self::owner) from the row starts (after a renumbering,
-    /// and after a saved list is read back; a build fills it as it goes).
+    /// Fill the inner rows' [`owner`](InnerRows::owner) column (after a
+    /// renumbering, and after a saved list is read back; a build fills it as
+    /// it goes), and their ends if the list was saved without (its rows one
+    /// after the other: `start` then had a last entry, the end of the last).
     pub fn index_owners(&mut self) {
-        self.owner.clear();
-        self.owner.reserve(self.partner.len());
-        for (i, row) in self.start.windows(2).enumerate() {
-            self.owner
-                .extend(std::iter::repeat_n(i as u32, (row[1] - row[0]) as usize));
+        let rows = &mut self.inner;
+        if rows.end.is_empty() && !rows.start.is_empty() {
+            rows.end = rows.start[1..].to_vec();
+            rows.start.pop();
+        }
+        rows.owner.clear();
+        rows.owner.resize(rows.partner.len(), 0);
+        for (i, (&s, &e)) in rows.start.iter().zip(&rows.end).enumerate() {
+            rows.owner[s as usize..e as usize].fill(i as u32);
         }
     }
 
@@ -200,11 +247,6 @@ impl VerletList {
     /// age of the inner list, two particles' separation has changed by at most
     /// `2D + shear_rate * T * (across + 2D)`: their own motion plus the mean
     /// flow across their y-separation.
-    fn epoch_bound(&self, shear_rate: f64, across: f64) -> f64 {
-        Self::bound(self.largest_displacement_sq, self.age, shear_rate, across)
-    }
-
-    /// [`epoch_bound`](Self::epoch_bound) for a given `D^2` and `T`.
     fn bound(largest_displacement_sq: f64, age: f64, shear_rate: f64, across: f64) -> f64 {
         let d_max = largest_displacement_sq.sqrt();
         2.0 * d_max + shear_rate.abs() * age * (across + 2.0 * d_max)
@@ -221,7 +263,7 @@ impl VerletList {
     /// and the age have become the given ones (for a pass that moves the
     /// particles while the list is lent out).
     pub fn stale_after(&self, largest_displacement_sq: f64, age: f64, shear_rate: f64) -> bool {
-        if self.start.is_empty() || self.invalid {
+        if self.inner_builds == 0 || self.invalid {
             return true;
         }
         let bound = Self::bound(
@@ -241,11 +283,28 @@ impl VerletList {
     /// below `r_c + skin`), so the outer list serves while that sum stays below
     /// `skin - inner_skin`.
     pub fn needs_grid(&self, shear_rate: f64) -> bool {
+        let (d2, age) = (self.largest_displacement_sq, self.age);
+        self.outer_drift_after(d2, age, shear_rate, self.outer_drift)
+            .is_none()
+    }
+
+    /// If the outer list can still supply an inner list once the largest
+    /// squared displacement, the age and the outer drift have become the
+    /// given ones ([`needs_grid`](Self::needs_grid)), the outer drift after
+    /// that inner build.
+    pub fn outer_drift_after(
+        &self,
+        largest_displacement_sq: f64,
+        age: f64,
+        shear_rate: f64,
+        outer_drift: f64,
+    ) -> Option<f64> {
         if self.outer_start.is_empty() || self.invalid {
-            return true;
+            return None;
         }
-        let drift = self.outer_drift + self.epoch_bound(shear_rate, self.list_range());
-        drift > self.skin - self.inner_skin || drift.is_nan()
+        let epoch = Self::bound(largest_displacement_sq, age, shear_rate, self.list_range());
+        let drift = outer_drift + epoch;
+        (drift <= self.skin - self.inner_skin).then_some(drift)
     }
 
     /// The displacements to add to, zeroed first if [`fresh`](Self::fresh).
@@ -279,7 +338,7 @@ impl VerletList {
             old: None,
         }
         .all_rows(&Candidates::Grid(&grid), team);
-        join(&outer, &mut self.outer_start, &mut self.outer_partner, None);
+        join(&outer, &mut self.outer_start, &mut self.outer_partner);
         self.outer_drift = 0.0;
         self.builds += 1;
         self.invalid = false;
@@ -295,7 +354,10 @@ impl VerletList {
         history: &mut Vec<H>,
         team: &mut Team,
     ) {
-        self.outer_drift += self.epoch_bound(cell.shear_rate, self.list_range());
+        let (d2, age) = (self.largest_displacement_sq, self.age);
+        self.outer_drift = self
+            .outer_drift_after(d2, age, cell.shear_rate, self.outer_drift)
+            .unwrap_or(f64::INFINITY);
         self.filter_inner(cell, position, history, team);
     }
 
@@ -307,27 +369,59 @@ impl VerletList {
         team: &mut Team,
     ) {
         let n = position.len();
+        let rows = &self.inner;
         let inner = RowSearch {
             cell,
             position,
             r2: self.inner_range().powi(2),
-            old: (std::mem::size_of::<H>() != 0 && self.start.len() == n + 1).then_some((
-                &self.start[..],
-                &self.partner[..],
-                &history[..],
-            )),
+            old: (std::mem::size_of::<H>() != 0 && rows.start.len() == n)
+                .then(|| OldRows::of(rows, history)),
         }
         .all_rows(
             &Candidates::Rows(&self.outer_start, &self.outer_partner),
             team,
         );
-        let carried = Some((&mut self.owner, history));
-        join(&inner, &mut self.start, &mut self.partner, carried);
+        self.inner.place(&inner, &self.outer_start, history);
+        self.in_spans = true;
         self.displacement.resize(n, DVec3::ZERO);
         self.fresh = true;
         self.largest_displacement_sq = 0.0;
         self.age = 0.0;
         self.inner_builds += 1;
+    }
+
+    /// Build chunk `c`'s inner rows again from the outer list at these
+    /// positions, in a member's block `rows` (holding the chunk) and its
+    /// histories, carrying over those of pairs still listed: an inner build
+    /// ([`rebuild_inner`](Self::rebuild_inner)) of that chunk alone, in
+    /// place, for a list [`in_spans`](Self::in_spans). The list's
+    /// bookkeeping of the build is the caller's.
+    pub fn refilter_chunk<H: Copy + Default + Send + Sync>(
+        &self,
+        (cell, position): (&LeesEdwardsCell, &[DVec3]),
+        c: usize,
+        rows: &mut RowsMut<'_>,
+        history: &mut [H],
+    ) {
+        let n = position.len();
+        let len = chunk_len(n);
+        let particles = c * len..((c + 1) * len).min(n);
+        let built = RowSearch {
+            cell,
+            position,
+            r2: self.inner_range().powi(2),
+            old: (std::mem::size_of::<H>() != 0).then(|| OldRows::lent(rows, history)),
+        }
+        .rows(
+            particles.clone(),
+            &Candidates::Rows(&self.outer_start, &self.outer_partner),
+        );
+        rows.put(
+            &built,
+            particles.start,
+            self.outer_start[particles.start],
+            history,
+        );
     }
 
     /// Follow a reordering of the particles (`new_of[old]` is the new index):
@@ -345,10 +439,11 @@ impl VerletList {
     ) {
         let n = new_of.len();
         let mut kept: Vec<(u32, u32, H)> = Vec::new();
-        for i in 0..self.start.len().saturating_sub(1) {
-            for k in self.start[i] as usize..self.start[i + 1] as usize {
+        let rows = &mut self.inner;
+        for (i, (&s, &e)) in rows.start.iter().zip(&rows.end).enumerate() {
+            for k in s as usize..e as usize {
                 if history[k] != H::default() {
-                    let (a, b) = (new_of[i], new_of[self.partner[k] as usize]);
+                    let (a, b) = (new_of[i], new_of[rows.partner[k] as usize]);
                     let (row, other) = as_held(a as usize, b as usize, n);
                     let h = if row == a as usize {
                         history[k]
@@ -360,15 +455,19 @@ impl VerletList {
             }
         }
         kept.sort_unstable_by_key(|&(a, b, _)| (a, b));
-        self.start = vec![0; n + 1];
+        let mut start = vec![0; n + 1];
         for &(a, _, _) in &kept {
-            self.start[a as usize + 1] += 1;
+            start[a as usize + 1] += 1;
         }
         for i in 0..n {
-            self.start[i + 1] += self.start[i];
+            start[i + 1] += start[i];
         }
-        self.partner = kept.iter().map(|&(_, b, _)| b).collect();
+        rows.end = start[1..].to_vec();
+        start.pop();
+        rows.start = start;
+        rows.partner = kept.iter().map(|&(_, b, _)| b).collect();
         self.index_owners();
+        self.in_spans = false;
         *history = kept.iter().map(|&(_, _, h)| h).collect();
         self.outer_start.clear();
         self.outer_partner.clear();
@@ -388,9 +487,11 @@ impl VerletList {
 
     /// Bytes held by the list (capacity), for memory reports.
     pub fn heap_bytes(&self) -> usize {
-        (self.start.capacity()
-            + self.partner.capacity()
-            + self.owner.capacity()
+        let rows = &self.inner;
+        (rows.start.capacity()
+            + rows.end.capacity()
+            + rows.partner.capacity()
+            + rows.owner.capacity()
             + self.outer_start.capacity()
             + self.outer_partner.capacity())
             * 4
@@ -408,18 +509,12 @@ struct Rows<H> {
     history: Vec<H>,
 }
 
-/// Join the chunks' rows into a whole list: row starts, partners, and, when
-/// asked, each pair's row and histories (see the fields of [`VerletList`]).
-/// The vectors are refilled, not replaced: a list of 64000 spheres spans
-/// hundreds of pages, and fresh ones cost a page fault each on first touch
-/// (measured: the join took 62-78 us per inner build at N = 64000, most of it
-/// that).
-fn join<H: Copy + Default>(
-    chunks: &[Rows<H>],
-    start: &mut Vec<u32>,
-    partner: &mut Vec<u32>,
-    carried: Option<(&mut Vec<u32>, &mut Vec<H>)>,
-) {
+/// Join the chunks' rows of the outer list into a whole list: row starts
+/// and partners. The vectors are refilled, not replaced: a list of 64000
+/// spheres spans hundreds of pages, and fresh ones cost a page fault each on
+/// first touch (measured: a join took 62-78 us per build at N = 64000, most
+/// of it that).
+fn join<H>(chunks: &[Rows<H>], start: &mut Vec<u32>, partner: &mut Vec<u32>) {
     start.clear();
     start.push(0);
     partner.clear();
@@ -428,14 +523,133 @@ fn join<H: Copy + Default>(
         start.extend(c.end.iter().map(|e| base + e));
         partner.extend_from_slice(&c.partner);
     }
-    if let Some((owner, history)) = carried {
-        owner.clear();
-        history.clear();
-        for c in chunks {
-            owner.extend_from_slice(&c.owner);
-            history.extend_from_slice(&c.history);
+}
+
+/// A block of the inner list's rows (the whole list, or a member's chunks),
+/// and the slots from its first row's first on.
+pub struct RowsMut<'a> {
+    /// The rows' starts (slot numbers of the whole list).
+    pub start: &'a mut [u32],
+    /// The rows' ends.
+    pub end: &'a mut [u32],
+    /// The partners, from slot `first_slot` on.
+    pub partner: &'a mut [u32],
+    /// The rows of the pairs, from slot `first_slot` on.
+    pub owner: &'a mut [u32],
+    /// The block's first row (particle).
+    pub first_row: usize,
+    /// Its first slot.
+    pub first_slot: usize,
+}
+
+impl<'a> RowsMut<'a> {
+    /// The first `rows` rows of the block and its first `slots` slots, taken
+    /// off its front (to lend them to a team member).
+    pub fn split_off_front(&mut self, rows: usize, slots: usize) -> RowsMut<'a> {
+        let rest = self;
+        let (start, s_rest) = std::mem::take(&mut rest.start).split_at_mut(rows);
+        let (end, e_rest) = std::mem::take(&mut rest.end).split_at_mut(rows);
+        let (partner, p_rest) = std::mem::take(&mut rest.partner).split_at_mut(slots);
+        let (owner, o_rest) = std::mem::take(&mut rest.owner).split_at_mut(slots);
+        let first_slot = rest.first_slot;
+        (rest.start, rest.end, rest.partner, rest.owner) = (s_rest, e_rest, p_rest, o_rest);
+        let first_row = rest.first_row;
+        rest.first_row += rows;
+        rest.first_slot += slots;
+        RowsMut {
+            start,
+            end,
+            partner,
+            owner,
+            first_row,
+            first_slot,
         }
-        history.resize(partner.len(), H::default());
+    }
+
+    /// The slots of the rows of `particles` (of this block), counted from
+    /// the block's first slot.
+    pub fn slots_of(&self, particles: Range<usize>) -> Range<usize> {
+        let (r, s) = (particles.start - self.first_row, self.first_slot);
+        let last = particles.end - self.first_row - 1;
+        self.start[r] as usize - s..self.end[last] as usize - s
+    }
+
+    /// Put a chunk's rows, built for the particles from `first_row` on, in
+    /// the block from slot `base` on (of the whole list), with their
+    /// histories (`history`: the block's; default ones if none were carried).
+    fn put<H: Copy + Default>(
+        &mut self,
+        rows: &Rows<H>,
+        first_row: usize,
+        base: u32,
+        history: &mut [H],
+    ) {
+        let (r, s) = (first_row - self.first_row, base as usize - self.first_slot);
+        let mut from = base;
+        for (k, &e) in rows.end.iter().enumerate() {
+            self.start[r + k] = from;
+            from = base + e;
+            self.end[r + k] = from;
+        }
+        let used = s..s + rows.partner.len();
+        self.partner[used.clone()].copy_from_slice(&rows.partner);
+        self.owner[used.clone()].copy_from_slice(&rows.owner);
+        if rows.history.is_empty() {
+            history[used].fill(H::default());
+        } else {
+            history[used].copy_from_slice(&rows.history);
+        }
+    }
+}
+
+impl InnerRows {
+    /// Partners of particle `i`.
+    fn partners(&self, i: usize) -> &[u32] {
+        &self.partner[self.start[i] as usize..self.end[i] as usize]
+    }
+
+    /// The first slot of row `i` (for `i` = n, the number of slots): the
+    /// bound between the slots of the rows before `i` and those after.
+    pub fn first_slot(&self, i: usize) -> usize {
+        self.start
+            .get(i)
+            .map_or(self.partner.len(), |&s| s as usize)
+    }
+
+    /// All the rows, lent.
+    pub fn lend(&mut self) -> RowsMut<'_> {
+        RowsMut {
+            start: &mut self.start,
+            end: &mut self.end,
+            partner: &mut self.partner,
+            owner: &mut self.owner,
+            first_row: 0,
+            first_slot: 0,
+        }
+    }
+
+    /// Put each chunk's rows (`chunks`, built by [`RowSearch::all_rows`])
+    /// in that chunk's span of the outer list (`spans`: its row starts),
+    /// with their histories. The columns are resized, not refilled: the
+    /// slots a build leaves unused are never read.
+    fn place<H: Copy + Default>(
+        &mut self,
+        chunks: &[Rows<H>],
+        spans: &[u32],
+        history: &mut Vec<H>,
+    ) {
+        let n = spans.len() - 1;
+        let slots = spans[n] as usize;
+        self.partner.resize(slots, 0);
+        self.owner.resize(slots, 0);
+        history.resize(slots, H::default());
+        self.start.resize(n, 0);
+        self.end.resize(n, 0);
+        let len = chunk_len(n);
+        let mut all = self.lend();
+        for (c, rows) in chunks.iter().enumerate() {
+            all.put(rows, c * len, spans[c * len], history);
+        }
     }
 }
 
@@ -452,8 +666,53 @@ struct RowSearch<'a, H> {
     cell: &'a LeesEdwardsCell,
     position: &'a [DVec3],
     r2: f64,
-    /// Old row starts, partners and histories, when histories are carried.
-    old: Option<(&'a [u32], &'a [u32], &'a [H])>,
+    /// The old rows and histories, when histories are carried.
+    old: Option<OldRows<'a, H>>,
+}
+
+/// A block of the inner list's rows as they were, and their histories.
+struct OldRows<'a, H> {
+    start: &'a [u32],
+    end: &'a [u32],
+    partner: &'a [u32],
+    history: &'a [H],
+    /// The block's first row and first slot.
+    first_row: usize,
+    first_slot: usize,
+}
+
+impl<'a, H> OldRows<'a, H> {
+    /// The whole list's rows.
+    fn of(rows: &'a InnerRows, history: &'a [H]) -> Self {
+        Self {
+            start: &rows.start,
+            end: &rows.end,
+            partner: &rows.partner,
+            history,
+            first_row: 0,
+            first_slot: 0,
+        }
+    }
+
+    /// A lent block's rows.
+    fn lent(rows: &'a RowsMut<'_>, history: &'a [H]) -> Self {
+        Self {
+            start: rows.start,
+            end: rows.end,
+            partner: rows.partner,
+            history,
+            first_row: rows.first_row,
+            first_slot: rows.first_slot,
+        }
+    }
+
+    /// Row `i`'s partners and their histories.
+    fn row(&self, i: usize) -> (&'a [u32], &'a [H]) {
+        let k = i - self.first_row;
+        let slots =
+            self.start[k] as usize - self.first_slot..self.end[k] as usize - self.first_slot;
+        (&self.partner[slots.clone()], &self.history[slots])
+    }
 }
 
 impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
@@ -507,11 +766,11 @@ impl<H: Copy + Default + Send + Sync> RowSearch<'_, H> {
                     }
                 }
             }
-            if let Some((start, partner, old_history)) = self.old {
-                let old = start[i] as usize..start[i + 1] as usize;
+            if let Some(old) = &self.old {
+                let (partners, histories) = old.row(i);
                 for &j in &kept.partner[first..kept.len] {
-                    let at = partner[old.clone()].iter().position(|&o| o == j);
-                    history.push(at.map_or_else(H::default, |k| old_history[old.start + k]));
+                    let at = partners.iter().position(|&o| o == j);
+                    history.push(at.map_or_else(H::default, |k| histories[k]));
                 }
             }
             end.push(kept.len as u32);
@@ -741,19 +1000,34 @@ mod tests {
         out
     }
 
-    /// The pairs of the inner list, sorted; checks that the flat owner
-    /// column names the same pairs as the rows.
+    /// The pairs of the inner list, sorted; checks that the owner column
+    /// names each row's pairs, and that each chunk's rows follow one another
+    /// in its span of the outer list from the span's first slot.
     fn listed(list: &VerletList, n: usize) -> Vec<(u32, u32)> {
-        let pairs = rows_of(&list.start[..=n], &list.partner);
-        let mut flat: Vec<(u32, u32)> = list
-            .owner
-            .iter()
-            .copied()
-            .zip(list.partner.iter().copied())
-            .map(|pair| ordered(pair, n))
+        let rows = &list.inner;
+        assert_eq!((rows.start.len(), rows.end.len()), (n, n));
+        let mut pairs: Vec<(u32, u32)> = (0..n)
+            .flat_map(|i| {
+                (rows.start[i] as usize..rows.end[i] as usize).map(move |k| {
+                    assert_eq!(rows.owner[k] as usize, i, "owner column out of step");
+                    ordered((i as u32, rows.partner[k]), n)
+                })
+            })
             .collect();
-        flat.sort_unstable();
-        assert_eq!(flat, pairs, "owner column out of step with the rows");
+        if list.in_spans {
+            let (len, spans) = (chunk_len(n), &list.outer_start);
+            for i in 0..n {
+                let (first, last) = (i % len == 0, i % len == len - 1 || i == n - 1);
+                let chunk_end = spans[(i / len * len + len).min(n)];
+                assert!(
+                    rows.start[i] <= rows.end[i] && rows.end[i] <= chunk_end,
+                    "row {i}"
+                );
+                assert!(!first || rows.start[i] == spans[i], "row {i}");
+                assert!(last || rows.end[i] == rows.start[i + 1], "row {i}");
+            }
+        }
+        pairs.sort_unstable();
         pairs
     }
 
@@ -804,8 +1078,8 @@ mod tests {
     fn with_history<H: Copy>(list: &VerletList, hist: &[H], n: usize) -> Vec<((u32, u32), H)> {
         let mut out: Vec<((u32, u32), H)> = (0..n)
             .flat_map(|i| {
-                let row = list.start[i] as usize..list.start[i + 1] as usize;
-                row.map(move |k| (ordered((i as u32, list.partner[k]), n), hist[k]))
+                let row = list.inner.start[i] as usize..list.inner.end[i] as usize;
+                row.map(move |k| (ordered((i as u32, list.inner.partner[k]), n), hist[k]))
             })
             .collect();
         out.sort_unstable_by_key(|&(p, _)| p);
@@ -814,12 +1088,12 @@ mod tests {
 
     /// Set the history of pair `(i, j)`, in whichever row holds it.
     fn set<H>(list: &VerletList, hist: &mut [H], (i, j): (u32, u32), h: H) {
-        let n = list.start.len() - 1;
+        let n = list.inner.start.len();
         let (i, j) = as_held(i as usize, j as usize, n);
-        let row = list.start[i] as usize..list.start[i + 1] as usize;
+        let row = list.inner.start[i] as usize..list.inner.end[i] as usize;
         let k = row
             .clone()
-            .find(|&k| list.partner[k] as usize == j)
+            .find(|&k| list.inner.partner[k] as usize == j)
             .expect("pair listed");
         hist[k] = h;
     }
@@ -980,6 +1254,39 @@ mod tests {
         // The drift adds up: after enough epochs the outer list must be rebuilt.
         list.largest_displacement_sq = 0.1f64.powi(2);
         assert!(list.needs_grid(1.0));
+    }
+
+    #[test]
+    fn a_list_saved_with_its_rows_one_after_the_other_reads_back_the_same_pairs() {
+        // Before rows had ends, `start` had n + 1 entries and the rows filled
+        // `partner` one after the other.
+        let n = 2000;
+        let (cell, pos) = scattered(n, 0.61);
+        let mut list = VerletList::new(1.0, 0.3, 0.05);
+        let mut hist: Vec<u64> = Vec::new();
+        list.rebuild(&cell, &pos, &mut hist, &mut Team::solo());
+        for (k, h) in hist.iter_mut().enumerate() {
+            *h = 1 + k as u64;
+        }
+        let (mut start, mut partner, mut old_hist) = (vec![0u32], Vec::new(), Vec::new());
+        for i in 0..n {
+            let row = list.inner.start[i] as usize..list.inner.end[i] as usize;
+            partner.extend_from_slice(&list.inner.partner[row.clone()]);
+            old_hist.extend_from_slice(&hist[row]);
+            start.push(partner.len() as u32);
+        }
+        let mut saved = serde_json::to_value(&list).expect("saved");
+        saved["start"] = serde_json::json!(start);
+        saved["partner"] = serde_json::json!(partner);
+        saved.as_object_mut().expect("a map").remove("end");
+        let mut back: VerletList = serde_json::from_value(saved).expect("read back");
+        back.index_owners();
+        assert!(!back.in_spans);
+        assert_eq!(listed(&back, n), listed(&list, n));
+        assert_eq!(
+            with_history(&back, &old_hist, n),
+            with_history(&list, &hist, n)
+        );
     }
 
     #[test]
