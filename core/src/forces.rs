@@ -255,9 +255,9 @@ pub struct Own<'a, H> {
     /// Torques on the member's particles (empty without spins).
     pub torque: &'a mut [DVec3],
     /// The member's rows of the inner list.
-    pub rows: RowsMut<'a>,
+    rows: RowsMut<'a>,
     /// The histories of their slots.
-    pub history: &'a mut [H],
+    history: &'a mut [H],
 }
 
 /// The pair loop over a team, once or once per step of a fused run.
@@ -480,10 +480,10 @@ fn add_spills<'a>(
     }
 }
 
-/// One chunk of rows, starting at particle `base`: `force`, `torque` (empty
-/// without spins) are the chunk's own slices, `owners` and `partners` its pairs and `history`
-/// theirs; the reactions on other chunks' particles go to `out`'s spill
-/// lists. The chunk's pairs are visited in one flat loop.
+/// One chunk of rows, starting at particle `base`: `force` and `torque`
+/// (empty without spins) are the chunk's own slices, `owners` and `partners`
+/// its pairs and `history` theirs; the reactions on other chunks' particles
+/// go to `out`'s spill lists. The chunk's pairs are visited in one flat loop.
 fn chunk<L: ContactLaw, const TALLY: bool>(
     inp: &Inputs<'_, L>,
     cell: &LeesEdwardsCell,

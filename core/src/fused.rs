@@ -223,6 +223,14 @@ fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
     let read = |rank: usize, _, lent: [&[DVec3]; K], mine: &mut [ChunkOut]| {
         let most = all_moved();
         let mut clock = lock(&clocks[rank]).clone();
+        // The caller keeps where the steps stand after this drift (and build).
+        let record = |clock: &Clock, stale: bool| {
+            if rank == 0 {
+                let mut s = lock(&stepped);
+                (s.stale, s.moved, s.built) = (stale, most, clock.built);
+                s.end = (clock.cell.clone(), clock.age);
+            }
+        };
         // Every member decides alike (the same movements, folded in rank
         // order, the same age and outer drift): a member going on alone
         // would run the pair loop over a stale list.
@@ -232,12 +240,7 @@ fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
                 .outer_drift_after(d2, clock.age, shear_rate, clock.built.outer_drift)
                 .filter(|_| list.in_spans);
             let Some(outer_drift) = drift else {
-                if rank == 0 {
-                    let mut s = lock(&stepped);
-                    (s.stale, s.moved) = (true, most);
-                    s.end = (clock.cell.clone(), clock.age);
-                    s.built = clock.built;
-                }
+                record(&clock, true);
                 return Next::Stop;
             };
             pass.refilter(rank, list, (&clock.cell, lent[0]));
@@ -252,12 +255,7 @@ fn rounds<L: ContactLaw, const TALLY: bool, const K: usize>(
                 lap(|p| &mut p.neighbour);
             }
         }
-        if rank == 0 {
-            let mut s = lock(&stepped);
-            s.moved = most;
-            s.end = (clock.cell.clone(), clock.age);
-            s.built = clock.built;
-        }
+        record(&clock, false);
         pass.rows(rank, &clock.cell, Motion::lent::<L>(&lent), mine);
         let overlap = mine.iter().map(|d| d.max_overlap()).fold(0.0, f64::max);
         if (plan.stop_after)(most, overlap) {
