@@ -529,17 +529,17 @@ fn join<H>(chunks: &[Rows<H>], start: &mut Vec<u32>, partner: &mut Vec<u32>) {
 /// and the slots from its first row's first on.
 pub struct RowsMut<'a> {
     /// The rows' starts (slot numbers of the whole list).
-    pub start: &'a mut [u32],
+    start: &'a mut [u32],
     /// The rows' ends.
-    pub end: &'a mut [u32],
+    end: &'a mut [u32],
     /// The partners, from slot `first_slot` on.
     pub partner: &'a mut [u32],
     /// The rows of the pairs, from slot `first_slot` on.
     pub owner: &'a mut [u32],
     /// The block's first row (particle).
-    pub first_row: usize,
+    first_row: usize,
     /// Its first slot.
-    pub first_slot: usize,
+    first_slot: usize,
 }
 
 impl<'a> RowsMut<'a> {
